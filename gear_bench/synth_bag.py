@@ -12,6 +12,7 @@ The bag holds measured topics only. The plant's effects (the truth a test
 checks a diagnosis against) go to a separate JSON file, never into the bag;
 the generator shares no state with any analysis: it only writes files.
 """
+import collections
 import json
 import os
 from pathlib import Path
@@ -21,8 +22,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from gear_model import blocks
-from gear_model.actuators import (BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
-                                  ServoDriveParameters)
+from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, OperatingPoint,
+                                  ServoDrive, ServoDriveParameters)
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS
 from gear_model.parameters import ParameterError, default_config_path
@@ -98,8 +99,12 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     starts at rest, flanks touching, and rebuilds its stiffness for the
     running operating point); the servo drive and the brake run
     ``operating_points`` as their program (setpoint at each step's start, the
-    brake at ``input_torque * z2/z1``), one PLC scan per block, their command
-    applied to the next block.
+    brake at ``input_torque * z2/z1``), one PLC scan per block, with the PLC
+    input-process-output delay: the commands computed from block ``k`` are
+    published as drive/brake block ``k + PLC_IO_DELAY_SCANS`` (stamped with
+    that block's ``t0_ns``) and applied by the plant during that block; blocks
+    ``0 .. PLC_IO_DELAY_SCANS - 1`` run with zero drive and brake torque
+    (:data:`gear_model.actuators.PLC_IO_DELAY_SCANS`).
 
     Parameters
     ----------
@@ -146,7 +151,9 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
                '/bench/drive/block': [], '/bench/brake/block': []}
     starts = np.cumsum([0.0] + [op.duration_s for op in ops])
     n_blocks = int(round(starts[-1] / block_s))
-    drive_torque, brake_torque, step, prev_motor_angle = 0.0, 0.0, -1, 0.0
+    step, prev_motor_angle = -1, 0.0
+    # (drive, brake) torques in flight: the plant applies at block k the commands from block k - delay
+    in_flight = collections.deque([(0.0, 0.0)] * PLC_IO_DELAY_SCANS)
     for k in range(n_blocks):
         t0_ns = k * n * period_ns
         t_start = k * block_s
@@ -157,6 +164,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
             drive.request_setpoint(op.pinion_speed_rpm, t_start)
             brake.request_torque(op.input_torque_nm * z2 / z1)
         drive.feed_watchdog(t_start)
+        drive_torque, brake_torque = in_flight.popleft()
         truth = plant.advance(n, drive_torque, brake_torque)
         for topic, sensor in (('/bench/daq/encoders', encoders), ('/bench/daq/torque', torque),
                               ('/bench/daq/accel', accel)):
@@ -165,11 +173,14 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
         cmd = drive.scan(t_start + block_s, (motor_angle - prev_motor_angle) / block_s, block_s)
         prev_motor_angle = motor_angle
         state = brake.scan(block_s)
-        drive_torque, brake_torque = cmd.torque_n_m, state.torque_n_m
-        t_next = t0_ns + n * period_ns
-        streams['/bench/drive/block'].append((t_next, fs // n, k + 1, ('drive_torque[N*m]', 'motor_speed[rpm]'),
+        in_flight.append((cmd.torque_n_m, state.torque_n_m))
+        seq_out = k + PLC_IO_DELAY_SCANS
+        t_out = seq_out * n * period_ns
+        streams['/bench/drive/block'].append((t_out, fs // n, seq_out,
+                                              ('drive_torque[N*m]', 'motor_speed[rpm]'),
                                               [[cmd.torque_n_m, cmd.motor_speed_rpm]]))
-        streams['/bench/brake/block'].append((t_next, fs // n, k + 1, ('brake_torque[N*m]', 'brake_current[A]'),
+        streams['/bench/brake/block'].append((t_out, fs // n, seq_out,
+                                              ('brake_torque[N*m]', 'brake_current[A]'),
                                               [[state.torque_n_m, state.current_a]]))
     out = write_block_bag(path, streams, storage)
     if truth_path is not None:

@@ -13,6 +13,7 @@ Sign conventions: speeds and torques positive in the driving direction; the
 drive torque acts on the pinion (input) shaft after the reducer, the brake
 torque resists on the wheel (output) shaft and is >= 0.
 """
+import collections
 import math
 import os
 from dataclasses import dataclass, fields
@@ -24,11 +25,18 @@ from gear_model.parameters import ParameterError, default_config_path, load_para
 
 __all__ = ['ServoDriveParameters', 'ServoDrive', 'DriveCommand',
            'BrakeParameters', 'MagneticPowderBrake', 'BrakeState',
-           'OperatingPoint', 'Scenario', 'load_scenario', 'RPM_TO_RAD_S']
+           'OperatingPoint', 'Scenario', 'load_scenario', 'RPM_TO_RAD_S', 'PLC_IO_DELAY_SCANS']
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 #: Time constant of the drive's load estimate used by the rated-power interlock [s].
 LOAD_ESTIMATE_TIME_S = 0.2
+#: PLC input-process-output cycle, in scans (blocks of 10 ms): the inputs are latched
+#: at the start of a scan, processed during it and the outputs written at its end, so
+#: the command computed from plant block k is applied during block
+#: k + PLC_IO_DELAY_SCANS. Blocks 0 .. PLC_IO_DELAY_SCANS - 1 run with zero drive and
+#: brake torque. The servo drive's load observer and the brake's tension controller
+#: follow the same timing.
+PLC_IO_DELAY_SCANS = 2
 
 
 def _check(name, value, low, high, unit):
@@ -77,12 +85,21 @@ class ServoDriveParameters:
         PI integral time T_i (integral gain = kp / T_i).
     inertia_estimate_kg_m2 : float
         Inertia at the input shaft the load-torque observer assumes; 0 switches
-        the observer off (plain PI). The default 1e-3 kg m^2 and the PI gains
-        are a robust tuning, checked in closed loop with the bench plant, for
-        both the rigid pair of config/gear_pair.yaml reflected to the pinion
+        the observer off (plain PI). The defaults (kp 0.015 N m s/rad, T_i 0.2 s,
+        observer 9e-4 kg m^2 / 10 ms) are tuned for the PLC I/O delay of
+        :data:`PLC_IO_DELAY_SCANS` = 2 scans, checked in closed loop (rigid
+        shaft, test/test_actuators.py, and once with the bench plant) for both
+        the rigid pair of config/gear_pair.yaml reflected to the pinion
         (3e-4 + 6e-4 (21/37)^2 = 4.9e-4) and the pair with the servo-side
-        inertia of ``input_shaft_compliance`` (about 3.5e-3): the observer
-        stays stable while the true inertia is within about 0.5 to 3.5 times it.
+        inertia of ``input_shaft_compliance`` (about 3.5e-3): stable and damped
+        at 600 rpm and settled within 1 % about 1.5 s after start also for
+        the 4.4e-3 of test_diagnosis' input_shaft_compliance bag; the
+        5 -> 10 N m load step dips about 15 % (4.9e-4) and 20 % (3.5e-3);
+        3.5e-3 stays stable with commands 1-2 scans late. LIMITATION: with the
+        2-scan delay no tuning of this PI + observer was found that also keeps
+        the dip under 3 % and stays stable with commands 1-2 scans late; these
+        defaults are unstable on the rigid pair when the total delay is 3 or
+        4 scans (docs/assumptions.md).
     observer_time_s : float
         Low-pass time constant of the load-torque observer.
     watchdog_timeout_s : float
@@ -97,9 +114,9 @@ class ServoDriveParameters:
     reducer_efficiency: float = 0.95
     ramp_rate_rpm_per_s: float = 600.0
     stop_ramp_rate_rpm_per_s: float = 1200.0
-    speed_kp_n_m_s_per_rad: float = 0.05
-    speed_integral_time_s: float = 0.08
-    inertia_estimate_kg_m2: float = 1.0e-3
+    speed_kp_n_m_s_per_rad: float = 0.015
+    speed_integral_time_s: float = 0.2
+    inertia_estimate_kg_m2: float = 9.0e-4
     observer_time_s: float = 0.01
     watchdog_timeout_s: float = 1.0
 
@@ -165,8 +182,12 @@ class ServoDrive:
     load-torque observer (``T_cmd - J_est * d(omega)/dt``, low-passed) adds the
     estimated load as feed-forward, so a load ramp does not need the
     integrator to catch up. The sum, limited by the peak torque and the rated
-    power, is the pinion torque held during the next scan (zero-order hold).
-    Anti-windup by conditional integration.
+    power, is the pinion torque applied PLC_IO_DELAY_SCANS scans later
+    (input-process-output cycle, held for one scan). The observer therefore
+    pairs the measured speed change with the commands of PLC_IO_DELAY_SCANS
+    and PLC_IO_DELAY_SCANS + 1 scans ago (``command_history_n_m``), the
+    torques actually held during the two measured scans. Anti-windup by
+    conditional integration. Tuning and its limits: :class:`ServoDriveParameters`.
 
     Parameters
     ----------
@@ -180,10 +201,14 @@ class ServoDrive:
         self.setpoint_rpm = 0.0            # accepted target [rpm] at the input shaft
         self.ramped_rpm = 0.0              # ramped reference [rpm]
         self.integral_n_m = 0.0            # PI integrator state [N m]
-        self.torque_n_m = 0.0              # command held during the current scan [N m]
+        self.torque_n_m = 0.0              # last command (applied PLC_IO_DELAY_SCANS scans later) [N m]
         self.load_estimate_n_m = 0.0       # torque command low-passed (LOAD_ESTIMATE_TIME_S) [N m]
         self.observed_load_n_m = 0.0       # load-torque observer state [N m]
-        self.previous_torque_n_m = 0.0     # command held during the previous scan [N m]
+        # the last PLC_IO_DELAY_SCANS + 1 commands, oldest first: [-1] is the last one,
+        # [-PLC_IO_DELAY_SCANS] is held during the scan just measured, the one before it
+        # during the scan before
+        self.command_history_n_m = collections.deque([0.0] * (PLC_IO_DELAY_SCANS + 1),
+                                                     maxlen=PLC_IO_DELAY_SCANS + 1)
         self.last_speed_rad_s = None       # speed of the previous scan [rad/s]
         self.last_setpoint_s = None        # bench time of the last accepted/refreshed setpoint
         self.watchdog_tripped = False
@@ -277,8 +302,11 @@ class ServoDrive:
 
         if self.last_speed_rad_s is not None and p.inertia_estimate_kg_m2 > 0.0:
             # scan-mean speeds: their difference spans the second half of the previous
-            # scan and the first half of this one, i.e. both held torques half each
-            observed = 0.5 * (self.torque_n_m + self.previous_torque_n_m) - p.inertia_estimate_kg_m2 * (
+            # scan and the first half of this one, i.e. the torques held during them half
+            # each: the commands of PLC_IO_DELAY_SCANS and PLC_IO_DELAY_SCANS + 1 scans ago
+            held = self.command_history_n_m[-PLC_IO_DELAY_SCANS]
+            held_before = self.command_history_n_m[-PLC_IO_DELAY_SCANS - 1]
+            observed = 0.5 * (held + held_before) - p.inertia_estimate_kg_m2 * (
                 input_speed_rad_s - self.last_speed_rad_s) / dt_s
             self.observed_load_n_m += (observed - self.observed_load_n_m) * (
                 1.0 - math.exp(-dt_s / p.observer_time_s))
@@ -292,7 +320,7 @@ class ServoDrive:
             self.integral_n_m = integral       # conditional integration (anti-windup)
         if self.setpoint_rpm == 0.0 and self.ramped_rpm == 0.0 and abs(input_speed_rad_s) < 0.5:
             torque, self.integral_n_m, self.observed_load_n_m = 0.0, 0.0, 0.0   # standstill: output off
-        self.previous_torque_n_m = self.torque_n_m
+        self.command_history_n_m.append(torque)
         self.torque_n_m = torque
         self.load_estimate_n_m += (torque - self.load_estimate_n_m) * (
             1.0 - math.exp(-dt_s / LOAD_ESTIMATE_TIME_S))

@@ -1,12 +1,13 @@
 """gear_model.actuators: servo drive PLC loop and interlocks, powder brake lags and hysteresis, scenarios."""
+import collections
 import math
 import os
 
 import numpy as np
 import pytest
 
-from gear_model.actuators import (BrakeParameters, MagneticPowderBrake, ProgramCursor, RPM_TO_RAD_S,
-                                  ServoDrive, ServoDriveParameters, load_scenario)
+from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ProgramCursor,
+                                  RPM_TO_RAD_S, ServoDrive, ServoDriveParameters, load_scenario)
 from gear_model.parameters import ParameterError
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -15,22 +16,31 @@ DT = 0.01
 J_PINION = 3.0e-4 + 6.0e-4 * (21 / 37) ** 2
 
 
-def run_rigid(drive, brake, n_scans, events=(), feed_until_s=math.inf, sub=50):
-    """Drive + brake on a rigid shaft (Euler sub-steps per scan).
+def run_rigid(drive, brake, n_scans, events=(), feed_until_s=math.inf, sub=50, inertia_kg_m2=J_PINION,
+              extra_delay_scans=0):
+    """Drive + brake on a rigid shaft (Euler sub-steps per scan) with the PLC I/O delay.
+
+    The torques applied during scan ``k`` are the drive's and the brake's
+    commands returned by scan ``k - PLC_IO_DELAY_SCANS - extra_delay_scans``
+    (zero before), as on the bench (gear_model.actuators.PLC_IO_DELAY_SCANS);
+    ``extra_delay_scans`` > 0 models commands that arrive late. The drive reads
+    the scan-mean speed (motor angle difference over the scan / scan time).
 
     Returns the scan-mean speeds [rad/s] and the DriveCommand of every scan.
     The setpoint source is alive (watchdog fed) until ``feed_until_s``.
     """
+    delay = PLC_IO_DELAY_SCANS + extra_delay_scans
     omega, speeds, commands = 0.0, [], []
-    torque, load = 0.0, 0.0
+    pending = collections.deque([(0.0, 0.0)] * delay)   # (drive, brake on the pinion) in flight
     events = dict(events)
     for k in range(n_scans):
         if k in events:
             events[k]()
+        torque, load = pending.popleft()
         h = DT / sub
         total = 0.0
         for _ in range(sub):
-            omega += h / J_PINION * (torque - load * math.tanh(omega / 0.5))
+            omega += h / inertia_kg_m2 * (torque - load * math.tanh(omega / 0.5))
             total += omega
         mean = total / sub
         speeds.append(mean)
@@ -38,8 +48,7 @@ def run_rigid(drive, brake, n_scans, events=(), feed_until_s=math.inf, sub=50):
         if t < feed_until_s:
             drive.feed_watchdog(t)
         commands.append(drive.scan(t, mean, DT))
-        torque = commands[-1].torque_n_m
-        load = brake.scan(DT).torque_n_m * 21 / 37
+        pending.append((commands[-1].torque_n_m, brake.scan(DT).torque_n_m * 21 / 37))
     return np.array(speeds), commands
 
 
@@ -60,14 +69,68 @@ def test_drive_refuses_setpoint_above_rated_power():
 
 
 def test_load_observer_is_what_holds_the_speed():
+    """Same 5 -> 10 N m brake program on the rigid pair, nominal PLC delay: the
+    observer (defaults) keeps the dip under 17 %, the plain PI (observer off)
+    lets the speed collapse by more than half."""
     plain = ServoDrive(ServoDriveParameters(inertia_estimate_kg_m2=0.0), setpoint_rpm=600.0)
     observed = ServoDrive(setpoint_rpm=600.0)
     dips = []
     for drive in (plain, observed):
         brake = MagneticPowderBrake()
-        speeds, _ = run_rigid(drive, brake, 400, events={150: lambda: brake.request_torque(10.0 * 37 / 21)})
-        dips.append(1 - speeds[150:].min() / (600 * RPM_TO_RAD_S))
-    assert dips[1] < 0.03 < 0.1 < dips[0]
+        speeds, _ = run_rigid(drive, brake, 500, events={150: lambda: brake.request_torque(5.0 * 37 / 21),
+                                                         300: lambda: brake.request_torque(10.0 * 37 / 21)})
+        dips.append(1 - speeds[300:].min() / (600 * RPM_TO_RAD_S))
+    assert dips[1] < 0.17 < 0.5 < dips[0]
+
+
+def _oscillation(speeds, start, stop):
+    """Peak-to-peak of the scan-mean speed in scans [start, stop) [rad/s]."""
+    window = speeds[start:stop]
+    return float(window.max() - window.min())
+
+
+@pytest.mark.parametrize('inertia, settled_scan', [(J_PINION, 200), (3.5e-3, 350)],
+                         ids=['rigid_pair', 'servo_side_inertia'])
+def test_drive_is_stable_and_damped_with_the_plc_delay(inertia, settled_scan):
+    """Nominal PLC_IO_DELAY_SCANS, both inertias of ServoDriveParameters' docstring:
+    the 0 -> 600 rpm ramp (1 s at 600 rpm/s) overshoots < 10 % (measured 4.4 % and
+    8.0 %), the deviation then decays (each later half second quieter) to within
+    0.2 % after 2 s (rigid pair) / 3.5 s (servo-side inertia)."""
+    drive = ServoDrive(setpoint_rpm=600.0)
+    speeds, commands = run_rigid(drive, MagneticPowderBrake(), 400, inertia_kg_m2=inertia)
+    target = 600 * RPM_TO_RAD_S
+    dev = np.abs(speeds / target - 1)
+    assert speeds.max() < 1.10 * target
+    assert np.all(dev[settled_scan:] < 0.002)
+    assert dev[100:150].max() > dev[150:200].max() > dev[200:250].max()
+    assert {c.state for c in commands[150:]} == {'running'}
+
+
+def _late_command_run(inertia, extra):
+    speeds, _ = run_rigid(ServoDrive(setpoint_rpm=600.0), MagneticPowderBrake(), 400,
+                          inertia_kg_m2=inertia, extra_delay_scans=extra)
+    return np.abs(speeds / (600 * RPM_TO_RAD_S) - 1)
+
+
+_LATE = [pytest.param(J_PINION, 1, 0.5, 0.02, id='rigid_pair+1', marks=pytest.mark.xfail(
+             strict=True, reason='KNOWN LIMITATION (docs/assumptions.md): unstable with 1 scan late')),
+         pytest.param(J_PINION, 2, 0.9, 0.1, id='rigid_pair+2', marks=pytest.mark.xfail(
+             strict=True, reason='KNOWN LIMITATION (docs/assumptions.md): unstable with 2 scans late')),
+         pytest.param(3.5e-3, 1, 0.5, 0.02, id='servo_side_inertia+1'),
+         pytest.param(3.5e-3, 2, 0.9, 0.1, id='servo_side_inertia+2')]
+
+
+@pytest.mark.parametrize('inertia, extra, decay, final', _LATE)
+def test_drive_stays_stable_when_commands_are_late(inertia, extra, decay, final):
+    """Total delay PLC_IO_DELAY_SCANS + 1 / + 2 (commands arriving late): the
+    oscillation after the ramp stays bounded (< 15 %) and decays (last second
+    under ``decay`` times the second before, under ``final`` at 4 s). Servo-side
+    inertia: measured 6.7 % -> 0.4 % (+1) and 3.9 % -> 1.7 % (+2, slowly). The
+    rigid pair is unstable with the defaults: the strict xfails pin that."""
+    dev = _late_command_run(inertia, extra)
+    assert dev[100:].max() < 0.15                   # after the 1 s ramp
+    assert dev[300:].max() < decay * dev[200:300].max()
+    assert dev[-50:].max() < final
 
 
 def test_drive_torque_limit_falls_with_speed_at_rated_power():
@@ -78,17 +141,26 @@ def test_drive_torque_limit_falls_with_speed_at_rated_power():
     assert drive.torque_limit_n_m(omega) == pytest.approx(p.rated_power_w * 0.95 / omega)
 
 
-def test_drive_reaches_and_holds_speed_under_a_load_step():
+@pytest.mark.parametrize('inertia, max_dip, settled', [(J_PINION, 0.17, 250), (3.5e-3, 0.22, 350)],
+                         ids=['rigid_pair', 'servo_side_inertia'])
+def test_drive_reaches_and_holds_speed_under_a_load_step(inertia, max_dip, settled):
+    """Brake program 5 -> 10 N m input torque (BrakeParameters ramp and lags) at
+    600 rpm, nominal PLC delay: the mean after 1.5 s is within 0.2 % (as
+    test_nodes.py::test_drive_holds_speed_under_the_load_step), the dip stays under
+    ``max_dip`` (measured 14.7 % rigid pair, 19.5 % servo-side inertia) -- NOT the
+    3 % that ROS test asks (docs/assumptions.md) -- and the speed is back within
+    0.2 % after 2.5 s / 3.5 s. Measured mean after 1.5 s: 0.05 % / 0.02 %."""
     drive, brake = ServoDrive(setpoint_rpm=600.0), MagneticPowderBrake()
-    speeds, _ = run_rigid(drive, brake, 500, events={
+    speeds, _ = run_rigid(drive, brake, 700, inertia_kg_m2=inertia, events={
         150: lambda: brake.request_torque(5.0 * 37 / 21),
         300: lambda: brake.request_torque(10.0 * 37 / 21)})
     target = 600 * RPM_TO_RAD_S
-    assert abs(speeds[140] - target) < 0.002 * target          # ramp (1 s) done, settled
-    assert abs(speeds[290] - target) < 0.002 * target
+    assert abs(speeds[140] - target) < 0.05 * target          # ramp (1 s) done
+    assert abs(speeds[290] - target) < 0.04 * target          # after the 0 -> 5 N m step
     after = speeds[300:]
-    assert after.min() > 0.97 * target                         # transient dip < 3 %
-    assert np.all(np.abs(after[150:] - target) < 0.002 * target)   # within 0.2 % after 1.5 s
+    assert after.min() > (1 - max_dip) * target
+    assert abs(after[150:].mean() - target) < 0.002 * target
+    assert np.all(np.abs(after[settled:] - target) < 0.002 * target)
 
 
 def test_watchdog_ramps_down_when_setpoints_stop():
@@ -97,7 +169,7 @@ def test_watchdog_ramps_down_when_setpoints_stop():
     t = DT * np.arange(1, 251)
     states = [c.state for c in commands]
     assert set(s for s, tk in zip(states, t) if 0.6 < tk < 1.45) == {'running'}
-    assert speeds[95] == pytest.approx(300 * RPM_TO_RAD_S, rel=0.005)
+    assert speeds[95] == pytest.approx(300 * RPM_TO_RAD_S, rel=0.025)   # 0.45 s after the ramp, PLC delay
     first = t[states.index('watchdog')]
     assert first == pytest.approx(1.5, abs=1.5 * DT)          # last feed at 0.99 s + 0.5 s
     assert commands[-1].ramped_setpoint_rpm == 0.0 and abs(speeds[-1]) < 0.05 * 300 * RPM_TO_RAD_S
