@@ -22,6 +22,9 @@
     operating_point_update_s: 0.5    # window of the running load/speed the stiffness follows [s]
     operating_point_tolerance: 0.05  # relative change that rebuilds stiffness + thermal backlash [-]
     status_rate_hz: 2.0          # gear_pair/status rate [Hz, bench time]
+    clock_period_s: 0.05         # lockstep: /clock every 5 blocks (20 Hz of bench time) [s]
+    speed_loop_bandwidth_hz: 20.0    # plant: the servo drive's speed loop (speed mode, ASSUMED
+                                     # auto-tuned bandwidth), integrated with the plant
 
 /**/servo_drive:
   ros__parameters:
@@ -35,12 +38,6 @@
     reducer_efficiency: 0.95     # (ASSUMED, planetary reducer)
     ramp_rate_rpm_per_s: 600.0   # PLC setpoint ramp at the input shaft [rpm/s]
     stop_ramp_rate_rpm_per_s: 1200.0  # watchdog stop ramp [rpm/s]
-    speed_kp_n_m_s_per_rad: 0.05 # PI gain [N m per rad/s], 10 ms scan
-    speed_integral_time_s: 0.08  # PI integral time [s]
-    inertia_estimate_kg_m2: 1.0e-3   # load observer inertia at the input shaft [kg m^2], 0 = off;
-                                     # robust for the rigid pair (4.9e-4) and with a servo-side
-                                     # motor inertia (3.5e-3), see gear_model.actuators.ServoDrive
-    observer_time_s: 0.01        # load observer low-pass [s]
     watchdog_timeout_s: 1.0      # longest gap between setpoints before ramp-down [s]
     status_rate_hz: 10.0         # drive/status rate [Hz, bench time]
 

@@ -31,6 +31,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from gear_bench import recording
 from gear_model import blocks
+from gear_model.actuators import DRIVE_BLOCK_CHANNELS
 from gear_model.compare import Measurement
 
 __all__ = ['BagError', 'TopicSamples', 'BagData', 'read_bag', 'load_measurement',
@@ -44,7 +45,7 @@ REQUIRED_TOPICS = {
     'daq/accel': ('accel_loa[m/s^2]',),
 }
 OPTIONAL_TOPICS = {
-    'drive/block': ('drive_torque[N*m]', 'motor_speed[rpm]'),
+    'drive/block': DRIVE_BLOCK_CHANNELS,
     'brake/block': ('brake_torque[N*m]',),
 }
 

@@ -26,7 +26,8 @@ import time
 import rclpy
 import yaml
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -38,7 +39,7 @@ from gear_bench import recording
 from gear_bench.nodes.analyzer import PLOT_METRICS
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
 from gear_model import blocks
-from gear_model.actuators import load_scenario
+from gear_model.actuators import PLC_IO_DELAY_SCANS, load_scenario
 
 #: bench nodes in start order (gear_pair last: it gates its start on its subscribers)
 SUITE = ('servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer', 'analyzer', 'gear_pair')
@@ -161,12 +162,14 @@ class Sequencer:
         self._pubs = None
         if publish_setpoints:
             self._pubs = tuple(self.node.create_publisher(Float64, t, DEFAULT_QOS) for t in SETPOINT_TOPICS)
-        self.node.create_subscription(Float64MultiArray, 'drive/block', self._on_block, BLOCK_QOS)
+        # real time: bench time from the first drive block's label (then unsubscribed); lockstep: /clock
+        self._block_sub = None if lockstep else self.node.create_subscription(
+            Float64MultiArray, 'drive/block', self._on_block, BLOCK_QOS)
         if predictor_namespace:
             self.node.create_subscription(DiagnosticArray, predictor_namespace + '/gear_pair/status',
                                           self._on_predictor_status, DEFAULT_QOS)
         self.node.create_timer(period_s, self._tick)
-        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor = EventsExecutor(context=self._context)    # takes every /clock: the cheap executor
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name='sequencer', daemon=True)
         self._thread.start()
@@ -194,6 +197,9 @@ class Sequencer:
         elif self._plant_start_ns is None:
             return
         else:
+            if self._block_sub is not None:     # the start is known: stop taking 100 blocks/s
+                self.node.destroy_subscription(self._block_sub)
+                self._block_sub = None
             t = (time.time_ns() - self._plant_start_ns) * 1e-9
         self.bench_time_s = t
         op = self.scenario.setpoint_at(t)
@@ -518,7 +524,8 @@ class Bench:
         for n in self.nodes:
             if n in BLOCK_TOPICS and self.record:
                 topic = ns + '/' + BLOCK_TOPICS[n]
-                first = 1 if n in ('servo_drive', 'brake') else 0   # commands start at block 1
+                # commands start at the block the PLC's first output reaches
+                first = PLC_IO_DELAY_SCANS if n in ('servo_drive', 'brake') else 0
                 got = (counts.get(topic) or {}).get('first_seq')
                 if got is None or got > first:
                     out.append('%s: first recorded block %s, expected %d' % (topic, got, first))

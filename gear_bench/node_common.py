@@ -36,7 +36,6 @@ import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -308,12 +307,20 @@ def diagnostic_array(t_ns, name, hardware_id, level, message, values):
     return msg
 
 
-def run_node(node_class, args=None, events_executor=False):
+def run_node(node_class, args=None):
     """Run ``node_class()`` until SIGINT/SIGTERM; return the process exit code.
 
     Signals only set a flag: the executor loop (``spin_once`` with a 0.1 s
     timeout) finishes the callback in progress and stops, so no callback is
     cut off by a shut-down context (no traceback on Ctrl-C).
+
+    The executor is rclpy's EventsExecutor (C++): about a third of the
+    SingleThreadedExecutor's CPU per received message (measured 97-116 us
+    against 361 us for a 48 kB block at 1 kHz on this machine). The node may
+    define ``start()`` (called once spinning is set up, e.g. to start a worker
+    thread), ``close()`` (stop threads, flush; called before the node is
+    destroyed) and ``exit_code`` (returned; a failed worker sets it and sends
+    SIGTERM to its own process).
 
     Parameters
     ----------
@@ -321,16 +328,6 @@ def run_node(node_class, args=None, events_executor=False):
         Builds the node.
     args : list of str, optional
         Command line (default ``sys.argv``).
-    events_executor : bool
-        Use rclpy's experimental EventsExecutor (C++) instead of the
-        SingleThreadedExecutor: less CPU per message (lockstep speed of the
-        suite 3.9x instead of 2.3x real time under the same machine load).
-        The block-path nodes use it; it raised ``SystemError`` in the
-        analyzer's callbacks, so it is opt-in. The node may
-    define ``start()`` (called once spinning is set up, e.g. to start a worker
-    thread), ``close()`` (stop threads, flush; called before the node is
-    destroyed) and ``exit_code`` (returned; a failed worker sets it and sends
-    SIGTERM to its own process).
 
     Returns
     -------
@@ -344,7 +341,7 @@ def run_node(node_class, args=None, events_executor=False):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
-    executor = EventsExecutor() if events_executor else SingleThreadedExecutor()
+    executor = EventsExecutor()
     try:
         node = node_class()
         executor.add_node(node)

@@ -14,6 +14,7 @@ the generator shares no state with any analysis: it only writes files.
 """
 import collections
 import json
+import math
 import os
 from pathlib import Path
 
@@ -22,10 +23,11 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from gear_model import blocks
-from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, OperatingPoint,
-                                  ServoDrive, ServoDriveParameters)
+from gear_model.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, RPM_TO_RAD_S,
+                                  BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
+                                  ServoDriveParameters)
 from gear_model.bench_plant import BenchPlant
-from gear_model.dynamics import CHANNELS
+from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
 from gear_model.parameters import ParameterError, default_config_path
 from gear_model.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel, node_parameters
 
@@ -99,11 +101,13 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     starts at rest, flanks touching, and rebuilds its stiffness for the
     running operating point); the servo drive and the brake run
     ``operating_points`` as their program (setpoint at each step's start, the
-    brake at ``input_torque * z2/z1``), one PLC scan per block, with the PLC
+    brake at ``input_torque * z2/z1``), one PLC scan per block (the drive in
+    speed mode: its speed loop is the plant's, ``drive_speed_loop_bandwidth_hz``
+    of the gear_pair section), with the PLC
     input-process-output delay: the commands computed from block ``k`` are
     published as drive/brake block ``k + PLC_IO_DELAY_SCANS`` (stamped with
     that block's ``t0_ns``) and applied by the plant during that block; blocks
-    ``0 .. PLC_IO_DELAY_SCANS - 1`` run with zero drive and brake torque
+    ``0 .. PLC_IO_DELAY_SCANS - 1`` run with the drive off and zero brake torque
     (:data:`gear_model.actuators.PLC_IO_DELAY_SCANS`).
 
     Parameters
@@ -146,14 +150,17 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     plant_params = _sensor_mapping(sensor_config, 'gear_pair')
     plant = BenchPlant(model, fs, ops[0].input_torque_nm, ops[0].pinion_speed_rpm, at_rest=True,
                        window_s=plant_params.get('operating_point_update_s', 0.5),
-                       tolerance=plant_params.get('operating_point_tolerance', 0.05))
+                       tolerance=plant_params.get('operating_point_tolerance', 0.05),
+                       speed_loop_bandwidth_hz=plant_params.get('drive_speed_loop_bandwidth_hz',
+                                                                DEFAULT_SPEED_LOOP_BANDWIDTH_HZ))
     streams = {'/bench/daq/encoders': [], '/bench/daq/torque': [], '/bench/daq/accel': [],
                '/bench/drive/block': [], '/bench/brake/block': []}
     starts = np.cumsum([0.0] + [op.duration_s for op in ops])
     n_blocks = int(round(starts[-1] / block_s))
     step, prev_motor_angle = -1, 0.0
-    # (drive, brake) torques in flight: the plant applies at block k the commands from block k - delay
-    in_flight = collections.deque([(0.0, 0.0)] * PLC_IO_DELAY_SCANS)
+    # (speed reference [rpm], brake torque [N m]) in flight: the plant applies at block k the
+    # commands from block k - delay (drive off before the first)
+    in_flight = collections.deque([(math.nan, 0.0)] * PLC_IO_DELAY_SCANS)
     for k in range(n_blocks):
         t0_ns = k * n * period_ns
         t_start = k * block_s
@@ -164,23 +171,26 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
             drive.request_setpoint(op.pinion_speed_rpm, t_start)
             brake.request_torque(op.input_torque_nm * z2 / z1)
         drive.feed_watchdog(t_start)
-        drive_torque, brake_torque = in_flight.popleft()
-        truth = plant.advance(n, drive_torque, brake_torque)
+        reference_rpm, brake_torque = in_flight.popleft()
+        truth = plant.advance(n, 0.0, brake_torque, speed_reference_rad_s=(
+            None if math.isnan(reference_rpm) else reference_rpm * RPM_TO_RAD_S))
         for topic, sensor in (('/bench/daq/encoders', encoders), ('/bench/daq/torque', torque),
                               ('/bench/daq/accel', accel)):
             streams[topic].append((t0_ns, fs, k, sensor.CHANNELS, sensor.measure(CHANNELS, truth)))
         motor_angle = truth[-1, CHANNELS.index('motor_angle[rad]')]
-        cmd = drive.scan(t_start + block_s, (motor_angle - prev_motor_angle) / block_s, block_s)
+        cmd = drive.scan(t_start + block_s, (motor_angle - prev_motor_angle) / block_s,
+                         float(np.mean(truth[:, CHANNELS.index('input_torque[N*m]')])), block_s)
         prev_motor_angle = motor_angle
         state = brake.scan(block_s)
-        in_flight.append((cmd.torque_n_m, state.torque_n_m))
+        in_flight.append((cmd.speed_reference_rpm if cmd.enabled else math.nan, state.torque_n_m))
         seq_out = k + PLC_IO_DELAY_SCANS
         t_out = seq_out * n * period_ns
         streams['/bench/drive/block'].append((t_out, fs // n, seq_out,
-                                              ('drive_torque[N*m]', 'motor_speed[rpm]'),
-                                              [[cmd.torque_n_m, cmd.motor_speed_rpm]]))
+                                              DRIVE_BLOCK_CHANNELS,
+                                              [[cmd.speed_reference_rpm, float(cmd.enabled),
+                                                cmd.motor_speed_rpm]]))
         streams['/bench/brake/block'].append((t_out, fs // n, seq_out,
-                                              ('brake_torque[N*m]', 'brake_current[A]'),
+                                              BRAKE_BLOCK_CHANNELS,
                                               [[state.torque_n_m, state.current_a]]))
     out = write_block_bag(path, streams, storage)
     if truth_path is not None:

@@ -1,4 +1,4 @@
-"""Bench actuators: servo drive with the PLC speed loop, magnetic-powder brake, scenario programs.
+"""Bench actuators: PLC + servo drive (speed mode), magnetic-powder brake, scenario programs.
 
 Pure classes with explicit state (no ROS import): the ``servo_drive`` and
 ``brake`` nodes are thin shells around them, and an offline synthesizer that
@@ -13,7 +13,6 @@ Sign conventions: speeds and torques positive in the driving direction; the
 drive torque acts on the pinion (input) shaft after the reducer, the brake
 torque resists on the wheel (output) shaft and is >= 0.
 """
-import collections
 import math
 import os
 from dataclasses import dataclass, fields
@@ -25,7 +24,8 @@ from gear_model.parameters import ParameterError, default_config_path, load_para
 
 __all__ = ['ServoDriveParameters', 'ServoDrive', 'DriveCommand',
            'BrakeParameters', 'MagneticPowderBrake', 'BrakeState',
-           'OperatingPoint', 'Scenario', 'load_scenario', 'RPM_TO_RAD_S', 'PLC_IO_DELAY_SCANS']
+           'OperatingPoint', 'Scenario', 'load_scenario', 'RPM_TO_RAD_S', 'PLC_IO_DELAY_SCANS',
+           'DRIVE_BLOCK_CHANNELS', 'BRAKE_BLOCK_CHANNELS']
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 #: Time constant of the drive's load estimate used by the rated-power interlock [s].
@@ -33,10 +33,12 @@ LOAD_ESTIMATE_TIME_S = 0.2
 #: PLC input-process-output cycle, in scans (blocks of 10 ms): the inputs are latched
 #: at the start of a scan, processed during it and the outputs written at its end, so
 #: the command computed from plant block k is applied during block
-#: k + PLC_IO_DELAY_SCANS. Blocks 0 .. PLC_IO_DELAY_SCANS - 1 run with zero drive and
-#: brake torque. The servo drive's load observer and the brake's tension controller
-#: follow the same timing.
+#: k + PLC_IO_DELAY_SCANS. Blocks 0 .. PLC_IO_DELAY_SCANS - 1 run with the drive
+#: off and zero brake torque. The brake's tension controller follows the same timing.
 PLC_IO_DELAY_SCANS = 2
+#: Channels of the one-sample drive and brake blocks (drive/block, brake/block).
+DRIVE_BLOCK_CHANNELS = ('speed_reference[rpm]', 'drive_enabled[-]', 'motor_speed[rpm]')
+BRAKE_BLOCK_CHANNELS = ('brake_torque[N*m]', 'brake_current[A]')
 
 
 def _check(name, value, low, high, unit):
@@ -57,7 +59,7 @@ def _from_mapping(cls, mapping):
 
 @dataclass(frozen=True)
 class ServoDriveParameters:
-    """Servo motor, drive, reducer and PLC speed loop (all SI units, named in the keys).
+    """Servo motor, drive, reducer and PLC (all SI units, named in the keys).
 
     Attributes
     ----------
@@ -79,29 +81,6 @@ class ServoDriveParameters:
         PLC setpoint ramp at the input shaft.
     stop_ramp_rate_rpm_per_s : float
         Ramp used by the watchdog stop.
-    speed_kp_n_m_s_per_rad : float
-        PI proportional gain, pinion torque per input-shaft speed error.
-    speed_integral_time_s : float
-        PI integral time T_i (integral gain = kp / T_i).
-    inertia_estimate_kg_m2 : float
-        Inertia at the input shaft the load-torque observer assumes; 0 switches
-        the observer off (plain PI). The defaults (kp 0.015 N m s/rad, T_i 0.2 s,
-        observer 9e-4 kg m^2 / 10 ms) are tuned for the PLC I/O delay of
-        :data:`PLC_IO_DELAY_SCANS` = 2 scans, checked in closed loop (rigid
-        shaft, test/test_actuators.py, and once with the bench plant) for both
-        the rigid pair of config/gear_pair.yaml reflected to the pinion
-        (3e-4 + 6e-4 (21/37)^2 = 4.9e-4) and the pair with the servo-side
-        inertia of ``input_shaft_compliance`` (about 3.5e-3): stable and damped
-        at 600 rpm and settled within 1 % about 1.5 s after start also for
-        the 4.4e-3 of test_diagnosis' input_shaft_compliance bag; the
-        5 -> 10 N m load step dips about 15 % (4.9e-4) and 20 % (3.5e-3);
-        3.5e-3 stays stable with commands 1-2 scans late. LIMITATION: with the
-        2-scan delay no tuning of this PI + observer was found that also keeps
-        the dip under 3 % and stays stable with commands 1-2 scans late; these
-        defaults are unstable on the rigid pair when the total delay is 3 or
-        4 scans (docs/assumptions.md).
-    observer_time_s : float
-        Low-pass time constant of the load-torque observer.
     watchdog_timeout_s : float
         Longest accepted gap between setpoints before the drive ramps to 0.
     """
@@ -114,10 +93,6 @@ class ServoDriveParameters:
     reducer_efficiency: float = 0.95
     ramp_rate_rpm_per_s: float = 600.0
     stop_ramp_rate_rpm_per_s: float = 1200.0
-    speed_kp_n_m_s_per_rad: float = 0.015
-    speed_integral_time_s: float = 0.2
-    inertia_estimate_kg_m2: float = 9.0e-4
-    observer_time_s: float = 0.01
     watchdog_timeout_s: float = 1.0
 
     def __post_init__(self):
@@ -129,10 +104,6 @@ class ServoDriveParameters:
         _check('reducer_efficiency', self.reducer_efficiency, 0.1, 1.0, '-')
         _check('ramp_rate_rpm_per_s', self.ramp_rate_rpm_per_s, 1.0, 1e5, 'rpm/s')
         _check('stop_ramp_rate_rpm_per_s', self.stop_ramp_rate_rpm_per_s, 1.0, 1e5, 'rpm/s')
-        _check('speed_kp_n_m_s_per_rad', self.speed_kp_n_m_s_per_rad, 0.0, 100.0, 'N m s/rad')
-        _check('speed_integral_time_s', self.speed_integral_time_s, 1e-4, 100.0, 's')
-        _check('inertia_estimate_kg_m2', self.inertia_estimate_kg_m2, 0.0, 100.0, 'kg m^2')
-        _check('observer_time_s', self.observer_time_s, 1e-4, 10.0, 's')
         _check('watchdog_timeout_s', self.watchdog_timeout_s, 0.01, 3600.0, 's')
 
     @classmethod
@@ -147,14 +118,18 @@ class DriveCommand:
 
     Attributes
     ----------
-    torque_n_m : float
-        Torque on the pinion shaft for the next scan (reducer output).
+    speed_reference_rpm : float
+        Speed reference at the gear input shaft sent to the drive's speed loop
+        for the block PLC_IO_DELAY_SCANS later.
+    enabled : bool
+        Drive output on; off (no torque) at standstill with a zero setpoint.
     motor_speed_rpm : float
         Motor shaft speed measured by the motor encoder over the scan.
     input_speed_rpm : float
         The same at the gear input shaft (motor speed / reducer ratio).
-    ramped_setpoint_rpm : float
-        Ramped speed reference at the input shaft.
+    torque_n_m : float
+        Drive torque on the pinion shaft over the scan (reducer output, from
+        the drive's current measurement).
     motor_torque_n_m, motor_current_a, power_w : float
         Motor torque, phase current and mechanical output power.
     torque_limit_n_m : float
@@ -163,10 +138,11 @@ class DriveCommand:
         ``'running'``, ``'stopped'``, ``'watchdog'`` or ``'torque_limit'``.
     """
 
-    torque_n_m: float
+    speed_reference_rpm: float
+    enabled: bool
     motor_speed_rpm: float
     input_speed_rpm: float
-    ramped_setpoint_rpm: float
+    torque_n_m: float
     motor_torque_n_m: float
     motor_current_a: float
     power_w: float
@@ -175,19 +151,19 @@ class DriveCommand:
 
 
 class ServoDrive:
-    """AC servo with the PLC PI speed loop on a ramped setpoint.
+    """AC servo drive in speed mode, commanded by the PLC's ramped speed setpoint.
 
-    One :meth:`scan` per PLC cycle (one 10 ms plant block): the speed measured
-    by the drive's own motor encoder over the scan closes a PI loop; a
-    load-torque observer (``T_cmd - J_est * d(omega)/dt``, low-passed) adds the
-    estimated load as feed-forward, so a load ramp does not need the
-    integrator to catch up. The sum, limited by the peak torque and the rated
-    power, is the pinion torque applied PLC_IO_DELAY_SCANS scans later
-    (input-process-output cycle, held for one scan). The observer therefore
-    pairs the measured speed change with the commands of PLC_IO_DELAY_SCANS
-    and PLC_IO_DELAY_SCANS + 1 scans ago (``command_history_n_m``), the
-    torques actually held during the two measured scans. Anti-windup by
-    conditional integration. Tuning and its limits: :class:`ServoDriveParameters`.
+    One :meth:`scan` per PLC cycle (one 10 ms plant block): the PLC checks the
+    setpoint (interlocks), feeds the watchdog, ramps the setpoint and writes it
+    as the speed reference of the drive, which the drive receives
+    PLC_IO_DELAY_SCANS scans later (input-process-output cycle). The drive's
+    own PI speed loop on its motor encoder runs much faster than the PLC
+    scan; it is therefore integrated with the plant (``gear_model.dynamics``
+    speed loop, ``speed_loop_bandwidth_hz`` of the gear_pair node), not here.
+    The torque the drive delivered over the scan (its current measurement) is
+    what the rated-power interlock and the torque-limit state use; the limit
+    itself is monitored (state ``'torque_limit'``), not enforced inside the
+    speed loop (docs/assumptions.md).
 
     Parameters
     ----------
@@ -200,16 +176,7 @@ class ServoDrive:
         self.params = params
         self.setpoint_rpm = 0.0            # accepted target [rpm] at the input shaft
         self.ramped_rpm = 0.0              # ramped reference [rpm]
-        self.integral_n_m = 0.0            # PI integrator state [N m]
-        self.torque_n_m = 0.0              # last command (applied PLC_IO_DELAY_SCANS scans later) [N m]
-        self.load_estimate_n_m = 0.0       # torque command low-passed (LOAD_ESTIMATE_TIME_S) [N m]
-        self.observed_load_n_m = 0.0       # load-torque observer state [N m]
-        # the last PLC_IO_DELAY_SCANS + 1 commands, oldest first: [-1] is the last one,
-        # [-PLC_IO_DELAY_SCANS] is held during the scan just measured, the one before it
-        # during the scan before
-        self.command_history_n_m = collections.deque([0.0] * (PLC_IO_DELAY_SCANS + 1),
-                                                     maxlen=PLC_IO_DELAY_SCANS + 1)
-        self.last_speed_rad_s = None       # speed of the previous scan [rad/s]
+        self.load_estimate_n_m = 0.0       # delivered torque low-passed (LOAD_ESTIMATE_TIME_S) [N m]
         self.last_setpoint_s = None        # bench time of the last accepted/refreshed setpoint
         self.watchdog_tripped = False
         self.last_rejection = ''           # reason of the last refused setpoint
@@ -272,7 +239,7 @@ class ServoDrive:
         self.last_setpoint_s = t_s
         self.watchdog_tripped = False
 
-    def scan(self, t_s, input_speed_rad_s, dt_s):
+    def scan(self, t_s, input_speed_rad_s, input_torque_nm, dt_s):
         """One PLC scan.
 
         Parameters
@@ -282,6 +249,8 @@ class ServoDrive:
         input_speed_rad_s : float
             Input-shaft speed from the motor encoder over the scan (motor
             speed / reducer ratio) [rad/s].
+        input_torque_nm : float
+            Torque the drive delivered on the pinion shaft over the scan [N m].
         dt_s : float
             Scan period [s].
 
@@ -299,46 +268,25 @@ class ServoDrive:
         rate = p.stop_ramp_rate_rpm_per_s if self.watchdog_tripped else p.ramp_rate_rpm_per_s
         step = rate * dt_s
         self.ramped_rpm += min(max(self.setpoint_rpm - self.ramped_rpm, -step), step)
-
-        if self.last_speed_rad_s is not None and p.inertia_estimate_kg_m2 > 0.0:
-            # scan-mean speeds: their difference spans the second half of the previous
-            # scan and the first half of this one, i.e. the torques held during them half
-            # each: the commands of PLC_IO_DELAY_SCANS and PLC_IO_DELAY_SCANS + 1 scans ago
-            held = self.command_history_n_m[-PLC_IO_DELAY_SCANS]
-            held_before = self.command_history_n_m[-PLC_IO_DELAY_SCANS - 1]
-            observed = 0.5 * (held + held_before) - p.inertia_estimate_kg_m2 * (
-                input_speed_rad_s - self.last_speed_rad_s) / dt_s
-            self.observed_load_n_m += (observed - self.observed_load_n_m) * (
-                1.0 - math.exp(-dt_s / p.observer_time_s))
-        self.last_speed_rad_s = input_speed_rad_s
-        error = self.ramped_rpm * RPM_TO_RAD_S - input_speed_rad_s
-        limit = self.torque_limit_n_m(input_speed_rad_s)
-        integral = self.integral_n_m + p.speed_kp_n_m_s_per_rad / p.speed_integral_time_s * error * dt_s
-        unclamped = p.speed_kp_n_m_s_per_rad * error + integral + self.observed_load_n_m
-        torque = min(max(unclamped, -limit), limit)
-        if torque == unclamped or (unclamped > limit) != (error > 0):
-            self.integral_n_m = integral       # conditional integration (anti-windup)
-        if self.setpoint_rpm == 0.0 and self.ramped_rpm == 0.0 and abs(input_speed_rad_s) < 0.5:
-            torque, self.integral_n_m, self.observed_load_n_m = 0.0, 0.0, 0.0   # standstill: output off
-        self.command_history_n_m.append(torque)
-        self.torque_n_m = torque
-        self.load_estimate_n_m += (torque - self.load_estimate_n_m) * (
+        standstill = self.setpoint_rpm == 0.0 and self.ramped_rpm == 0.0 and abs(input_speed_rad_s) < 0.5
+        self.load_estimate_n_m += (input_torque_nm - self.load_estimate_n_m) * (
             1.0 - math.exp(-dt_s / LOAD_ESTIMATE_TIME_S))
-
-        motor_torque = torque / (p.reducer_ratio * p.reducer_efficiency)
+        limit = self.torque_limit_n_m(input_speed_rad_s)
+        motor_torque = input_torque_nm / (p.reducer_ratio * p.reducer_efficiency)
         if self.watchdog_tripped:
             state = 'watchdog'
-        elif abs(torque) >= limit and torque != 0.0:
+        elif abs(input_torque_nm) >= limit:
             state = 'torque_limit'
         elif self.setpoint_rpm == 0.0 and self.ramped_rpm == 0.0:
             state = 'stopped'
         else:
             state = 'running'
         return DriveCommand(
-            torque_n_m=torque,
+            speed_reference_rpm=self.ramped_rpm,
+            enabled=not standstill,
             motor_speed_rpm=input_speed_rad_s * p.reducer_ratio / RPM_TO_RAD_S,
             input_speed_rpm=input_speed_rad_s / RPM_TO_RAD_S,
-            ramped_setpoint_rpm=self.ramped_rpm,
+            torque_n_m=input_torque_nm,
             motor_torque_n_m=motor_torque,
             motor_current_a=motor_torque / p.torque_constant_n_m_per_a,
             power_w=motor_torque * input_speed_rad_s * p.reducer_ratio,

@@ -8,7 +8,8 @@ without ROS.
 import numpy as np
 
 from gear_model.actuators import RPM_TO_RAD_S
-from gear_model.dynamics import CHANNELS, STATE_KEYS, PlantStepper, static_rolling_state
+from gear_model.dynamics import (CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, STATE_KEYS, PlantStepper,
+                                 static_rolling_state)
 from gear_model.parameters import ParameterError
 
 __all__ = ['BenchPlant', 'MIN_OPERATING_TORQUE_NM', 'MIN_OPERATING_SPEED_RPM']
@@ -37,13 +38,17 @@ class BenchPlant:
         rebuild the model refuses (``ParameterError``, e.g. the thermal backlash
         closing at the speed of a run-away plant) keeps the current stiffness and
         is counted in ``rebuild_failures`` (reason in ``last_rebuild_error``).
+    speed_loop_bandwidth_hz : float
+        Bandwidth of the speed loop that follows ``speed_reference_rad_s``
+        (the bench's servo drive in speed mode; a predictor's virtual loop).
     """
 
     def __init__(self, model, sample_rate_hz, input_torque_nm, pinion_speed_rpm, at_rest, window_s,
-                 tolerance):
+                 tolerance, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ):
         self.stepper = PlantStepper(model, sample_rate_hz,
                                     input_torque_nm=max(abs(input_torque_nm), MIN_OPERATING_TORQUE_NM),
-                                    pinion_speed_rpm=max(abs(pinion_speed_rpm), MIN_OPERATING_SPEED_RPM))
+                                    pinion_speed_rpm=max(abs(pinion_speed_rpm), MIN_OPERATING_SPEED_RPM),
+                                    speed_loop_bandwidth_hz=speed_loop_bandwidth_hz)
         if at_rest:
             rest = static_rolling_state(self.stepper.spec, 0.0, 0.0)
             self.stepper.set_state(dict(zip(STATE_KEYS, rest)))

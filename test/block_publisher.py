@@ -24,7 +24,7 @@ TOPICS = {  # topic (relative to the namespace): (channels, samples per block)
     'daq/torque': (['input_torque[N*m]', 'output_torque[N*m]', 'input_speed[rpm]',
                     'output_speed[rpm]'], 500),
     'daq/accel': (['accel_loa[m/s^2]', 'accel_x[m/s^2]'], 500),
-    'drive/block': (['drive_torque[N*m]', 'motor_speed[rpm]'], 1),
+    'drive/block': (['speed_reference[rpm]', 'drive_enabled[-]', 'motor_speed[rpm]'], 1),
     'brake/block': (['brake_torque[N*m]', 'brake_current[A]'], 1),
     'truth/plant': (['c%d[-]' % i for i in range(12)], 500),
 }

@@ -1,4 +1,4 @@
-"""gear_model.actuators: servo drive PLC loop and interlocks, powder brake lags and hysteresis, scenarios."""
+"""gear_model.actuators: PLC + servo drive (speed mode) on the bench plant, interlocks, powder brake, scenarios."""
 import collections
 import math
 import os
@@ -8,47 +8,46 @@ import pytest
 
 from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ProgramCursor,
                                   RPM_TO_RAD_S, ServoDrive, ServoDriveParameters, load_scenario)
+from gear_model.bench_plant import BenchPlant
+from gear_model.dynamics import CHANNELS
 from gear_model.parameters import ParameterError
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DT = 0.01
-# Rigid pair reflected to the pinion shaft (config/gear_pair.yaml inertias, z1/z2 = 21/37).
-J_PINION = 3.0e-4 + 6.0e-4 * (21 / 37) ** 2
+N = 500            # samples per scan (10 ms at 50 kHz, one plant block)
 
 
-def run_rigid(drive, brake, n_scans, events=(), feed_until_s=math.inf, sub=50, inertia_kg_m2=J_PINION,
-              extra_delay_scans=0):
-    """Drive + brake on a rigid shaft (Euler sub-steps per scan) with the PLC I/O delay.
+def run_bench(drive, brake, n_scans, scenario='paper', events=(), feed_until_s=math.inf, extra_delay_scans=0):
+    """PLC + drive (speed mode) + brake on the bench plant, as the nodes and synth_bag run them.
 
-    The torques applied during scan ``k`` are the drive's and the brake's
-    commands returned by scan ``k - PLC_IO_DELAY_SCANS - extra_delay_scans``
-    (zero before), as on the bench (gear_model.actuators.PLC_IO_DELAY_SCANS);
-    ``extra_delay_scans`` > 0 models commands that arrive late. The drive reads
-    the scan-mean speed (motor angle difference over the scan / scan time).
-
-    Returns the scan-mean speeds [rad/s] and the DriveCommand of every scan.
-    The setpoint source is alive (watchdog fed) until ``feed_until_s``.
+    The plant is :class:`gear_model.bench_plant.BenchPlant` of
+    ``config/scenarios/<scenario>.yaml`` (its speed loop is the drive's); the
+    commands computed from block ``k`` apply during block
+    ``k + PLC_IO_DELAY_SCANS + extra_delay_scans`` (``extra_delay_scans`` > 0:
+    commands arriving late). Returns the scan-mean pinion speeds [rpm] and the
+    DriveCommand of every scan; the setpoint source is alive until ``feed_until_s``.
     """
-    delay = PLC_IO_DELAY_SCANS + extra_delay_scans
-    omega, speeds, commands = 0.0, [], []
-    pending = collections.deque([(0.0, 0.0)] * delay)   # (drive, brake on the pinion) in flight
+    sc = load_scenario(os.path.join(REPO, 'config', 'scenarios', scenario + '.yaml'))
+    plant = BenchPlant(sc.plant_model(), 50_000, 5.0, 600.0, True, 0.5, 0.05)
+    pending = collections.deque([(math.nan, 0.0)] * (PLC_IO_DELAY_SCANS + extra_delay_scans))
+    speeds, commands, angle = [], [], 0.0
     events = dict(events)
     for k in range(n_scans):
         if k in events:
             events[k]()
-        torque, load = pending.popleft()
-        h = DT / sub
-        total = 0.0
-        for _ in range(sub):
-            omega += h / inertia_kg_m2 * (torque - load * math.tanh(omega / 0.5))
-            total += omega
-        mean = total / sub
-        speeds.append(mean)
+        reference_rpm, load = pending.popleft()
+        truth = plant.advance(N, 0.0, load, speed_reference_rad_s=(
+            None if math.isnan(reference_rpm) else reference_rpm * RPM_TO_RAD_S))
+        speeds.append(truth[:, CHANNELS.index('pinion_speed[rad/s]')].mean() / RPM_TO_RAD_S)
         t = (k + 1) * DT
         if t < feed_until_s:
             drive.feed_watchdog(t)
-        commands.append(drive.scan(t, mean, DT))
-        pending.append((commands[-1].torque_n_m, brake.scan(DT).torque_n_m * 21 / 37))
+        motor = truth[-1, CHANNELS.index('motor_angle[rad]')]
+        commands.append(drive.scan(t, (motor - angle) / DT,
+                                   truth[:, CHANNELS.index('input_torque[N*m]')].mean(), DT))
+        angle = motor
+        cmd = commands[-1]
+        pending.append((cmd.speed_reference_rpm if cmd.enabled else math.nan, brake.scan(DT).torque_n_m))
     return np.array(speeds), commands
 
 
@@ -68,69 +67,24 @@ def test_drive_refuses_setpoint_above_rated_power():
     assert drive.request_setpoint(600.0, 0.0)[0]      # 661 W: fine
 
 
-def test_load_observer_is_what_holds_the_speed():
-    """Same 5 -> 10 N m brake program on the rigid pair, nominal PLC delay: the
-    observer (defaults) keeps the dip under 17 %, the plain PI (observer off)
-    lets the speed collapse by more than half."""
-    plain = ServoDrive(ServoDriveParameters(inertia_estimate_kg_m2=0.0), setpoint_rpm=600.0)
-    observed = ServoDrive(setpoint_rpm=600.0)
-    dips = []
-    for drive in (plain, observed):
-        brake = MagneticPowderBrake()
-        speeds, _ = run_rigid(drive, brake, 500, events={150: lambda: brake.request_torque(5.0 * 37 / 21),
-                                                         300: lambda: brake.request_torque(10.0 * 37 / 21)})
-        dips.append(1 - speeds[300:].min() / (600 * RPM_TO_RAD_S))
-    assert dips[1] < 0.17 < 0.5 < dips[0]
-
-
-def _oscillation(speeds, start, stop):
-    """Peak-to-peak of the scan-mean speed in scans [start, stop) [rad/s]."""
-    window = speeds[start:stop]
-    return float(window.max() - window.min())
-
-
-@pytest.mark.parametrize('inertia, settled_scan', [(J_PINION, 200), (3.5e-3, 350)],
-                         ids=['rigid_pair', 'servo_side_inertia'])
-def test_drive_is_stable_and_damped_with_the_plc_delay(inertia, settled_scan):
-    """Nominal PLC_IO_DELAY_SCANS, both inertias of ServoDriveParameters' docstring:
-    the 0 -> 600 rpm ramp (1 s at 600 rpm/s) overshoots < 10 % (measured 4.4 % and
-    8.0 %), the deviation then decays (each later half second quieter) to within
-    0.2 % after 2 s (rigid pair) / 3.5 s (servo-side inertia)."""
+def test_drive_load_estimate_is_the_delivered_torque_low_passed():
     drive = ServoDrive(setpoint_rpm=600.0)
-    speeds, commands = run_rigid(drive, MagneticPowderBrake(), 400, inertia_kg_m2=inertia)
-    target = 600 * RPM_TO_RAD_S
-    dev = np.abs(speeds / target - 1)
-    assert speeds.max() < 1.10 * target
-    assert np.all(dev[settled_scan:] < 0.002)
-    assert dev[100:150].max() > dev[150:200].max() > dev[200:250].max()
-    assert {c.state for c in commands[150:]} == {'running'}
+    for k in range(200):                               # 2 s = 10 time constants
+        drive.scan((k + 1) * DT, 62.8, 10.0, DT)
+    assert drive.load_estimate_n_m == pytest.approx(10.0, rel=1e-3)
+    assert not drive.request_setpoint(750.0, 2.0)[0]  # the rated-power interlock sees it
 
 
-def _late_command_run(inertia, extra):
-    speeds, _ = run_rigid(ServoDrive(setpoint_rpm=600.0), MagneticPowderBrake(), 400,
-                          inertia_kg_m2=inertia, extra_delay_scans=extra)
-    return np.abs(speeds / (600 * RPM_TO_RAD_S) - 1)
-
-
-_LATE = [pytest.param(J_PINION, 1, 0.5, 0.02, id='rigid_pair+1', marks=pytest.mark.xfail(
-             strict=True, reason='KNOWN LIMITATION (docs/assumptions.md): unstable with 1 scan late')),
-         pytest.param(J_PINION, 2, 0.9, 0.1, id='rigid_pair+2', marks=pytest.mark.xfail(
-             strict=True, reason='KNOWN LIMITATION (docs/assumptions.md): unstable with 2 scans late')),
-         pytest.param(3.5e-3, 1, 0.5, 0.02, id='servo_side_inertia+1'),
-         pytest.param(3.5e-3, 2, 0.9, 0.1, id='servo_side_inertia+2')]
-
-
-@pytest.mark.parametrize('inertia, extra, decay, final', _LATE)
-def test_drive_stays_stable_when_commands_are_late(inertia, extra, decay, final):
-    """Total delay PLC_IO_DELAY_SCANS + 1 / + 2 (commands arriving late): the
-    oscillation after the ramp stays bounded (< 15 %) and decays (last second
-    under ``decay`` times the second before, under ``final`` at 4 s). Servo-side
-    inertia: measured 6.7 % -> 0.4 % (+1) and 3.9 % -> 1.7 % (+2, slowly). The
-    rigid pair is unstable with the defaults: the strict xfails pin that."""
-    dev = _late_command_run(inertia, extra)
-    assert dev[100:].max() < 0.15                   # after the 1 s ramp
-    assert dev[300:].max() < decay * dev[200:300].max()
-    assert dev[-50:].max() < final
+def test_drive_output_is_off_at_standstill_and_the_reference_ramps():
+    drive = ServoDrive()
+    assert not drive.scan(DT, 0.0, 0.0, DT).enabled                          # setpoint 0, at rest
+    assert drive.request_setpoint(600.0, DT)[0]
+    refs = []
+    for k in range(120):
+        drive.feed_watchdog((k + 2) * DT)
+        refs.append(drive.scan((k + 2) * DT, 0.0, 0.0, DT).speed_reference_rpm)
+    np.testing.assert_allclose(refs[:99], 6.0 * np.arange(1, 100))          # 600 rpm/s ramp
+    assert refs[-1] == 600.0
 
 
 def test_drive_torque_limit_falls_with_speed_at_rated_power():
@@ -139,40 +93,45 @@ def test_drive_torque_limit_falls_with_speed_at_rated_power():
     assert drive.torque_limit_n_m(0.0) == pytest.approx(7.16 * 5 * 0.95)
     omega = 600 * RPM_TO_RAD_S
     assert drive.torque_limit_n_m(omega) == pytest.approx(p.rated_power_w * 0.95 / omega)
+    limit = drive.torque_limit_n_m(omega)
+    assert drive.scan(DT, omega, limit * 1.01, DT).state == 'torque_limit'   # monitored, said so
 
 
-@pytest.mark.parametrize('inertia, max_dip, settled', [(J_PINION, 0.17, 250), (3.5e-3, 0.22, 350)],
-                         ids=['rigid_pair', 'servo_side_inertia'])
-def test_drive_reaches_and_holds_speed_under_a_load_step(inertia, max_dip, settled):
-    """Brake program 5 -> 10 N m input torque (BrakeParameters ramp and lags) at
-    600 rpm, nominal PLC delay: the mean after 1.5 s is within 0.2 % (as
-    test_nodes.py::test_drive_holds_speed_under_the_load_step), the dip stays under
-    ``max_dip`` (measured 14.7 % rigid pair, 19.5 % servo-side inertia) -- NOT the
-    3 % that ROS test asks (docs/assumptions.md) -- and the speed is back within
-    0.2 % after 2.5 s / 3.5 s. Measured mean after 1.5 s: 0.05 % / 0.02 %."""
+@pytest.mark.parametrize('scenario', ['paper', 'hidden_input_shaft'],
+                         ids=['rigid_pair', 'compliant_input_shaft'])
+@pytest.mark.parametrize('extra_delay_scans', [0, 1, 3])
+def test_drive_reaches_and_holds_speed_under_a_load_step(scenario, extra_delay_scans):
+    """Ramp to 600 rpm, brake program 5 -> 10 N m input torque (BrakeParameters ramp
+    and lags): overshoot < 1 %, dip under the step < 3 %, mean from 1.5 s after
+    the step within 0.2 % of 600 rpm (as test_nodes.py asserts on the nodes);
+    also with commands arriving 1 and 3 scans late (real time under load): a late
+    speed reference only delays the ramp, the speed loop is the drive's own.
+    Measured (paper / input shaft, no extra delay): overshoot 0.13 / 0.28 %, dip
+    2.0 / 0.3 %."""
     drive, brake = ServoDrive(setpoint_rpm=600.0), MagneticPowderBrake()
-    speeds, _ = run_rigid(drive, brake, 700, inertia_kg_m2=inertia, events={
-        150: lambda: brake.request_torque(5.0 * 37 / 21),
-        300: lambda: brake.request_torque(10.0 * 37 / 21)})
-    target = 600 * RPM_TO_RAD_S
-    assert abs(speeds[140] - target) < 0.05 * target          # ramp (1 s) done
-    assert abs(speeds[290] - target) < 0.04 * target          # after the 0 -> 5 N m step
-    after = speeds[300:]
-    assert after.min() > (1 - max_dip) * target
-    assert abs(after[150:].mean() - target) < 0.002 * target
-    assert np.all(np.abs(after[settled:] - target) < 0.002 * target)
+    brake.request_torque(5.0 * 37 / 21)
+    speeds, commands = run_bench(drive, brake, 800, scenario, extra_delay_scans=extra_delay_scans,
+                                 events={400: lambda: brake.request_torque(10.0 * 37 / 21)})
+    assert speeds[:400].max() < 1.01 * 600.0
+    assert abs(speeds[300:400].mean() - 600.0) < 0.002 * 600.0
+    assert speeds[400:].min() > 0.97 * 600.0
+    assert abs(speeds[550:].mean() - 600.0) < 0.002 * 600.0
+    assert commands[-1].torque_n_m == pytest.approx(10.0, rel=0.05)     # the load did step
+    assert {c.state for c in commands[150:]} == {'running'}
 
 
-def test_watchdog_ramps_down_when_setpoints_stop():
+def test_watchdog_ramps_down_and_switches_the_output_off():
     drive = ServoDrive(ServoDriveParameters(watchdog_timeout_s=0.5), setpoint_rpm=300.0)
-    speeds, commands = run_rigid(drive, MagneticPowderBrake(), 250, feed_until_s=1.0)
+    speeds, commands = run_bench(drive, MagneticPowderBrake(), 250, feed_until_s=1.0)
     t = DT * np.arange(1, 251)
     states = [c.state for c in commands]
     assert set(s for s, tk in zip(states, t) if 0.6 < tk < 1.45) == {'running'}
-    assert speeds[95] == pytest.approx(300 * RPM_TO_RAD_S, rel=0.025)   # 0.45 s after the ramp, PLC delay
+    assert speeds[95] == pytest.approx(300.0, rel=0.01)
     first = t[states.index('watchdog')]
     assert first == pytest.approx(1.5, abs=1.5 * DT)          # last feed at 0.99 s + 0.5 s
-    assert commands[-1].ramped_setpoint_rpm == 0.0 and abs(speeds[-1]) < 0.05 * 300 * RPM_TO_RAD_S
+    refs = np.array([c.speed_reference_rpm for c in commands])
+    assert refs[states.index('watchdog') + 10] < refs[states.index('watchdog')]   # stop ramp
+    assert refs[-1] == 0.0 and not commands[-1].enabled and abs(speeds[-1]) < 0.05 * 300.0   # output off
     assert drive.request_setpoint(300.0, 2.6)[0] and not drive.watchdog_tripped
 
 

@@ -33,7 +33,7 @@ def streams(n_blocks=40, t_start_ns=5 * 10**9, drop=(), gap_after=None, nan_at=N
         out['/bench/daq/encoders'].append((t0, FS, k, ENC, enc))
         out['/bench/daq/torque'].append((t0, FS, k, TORQUE, np.tile([5.0, 8.8, 600.0, 340.5], (N, 1))))
         out['/bench/daq/accel'].append((t0, FS, k, ACCEL, acc))
-        out['/bench/drive/block'].append((t0, 100, k, ('drive_torque[N*m]', 'motor_speed[rpm]'), [[1.0, 3000.0]]))
+        out['/bench/drive/block'].append((t0, 100, k, ('speed_reference[rpm]', 'drive_enabled[-]', 'motor_speed[rpm]'), [[600.0, 1.0, 3000.0]]))
         out['/bench/brake/block'].append((t0, 100, k, ('brake_torque[N*m]', 'brake_current[A]'), [[8.8, 0.2]]))
     return out
 

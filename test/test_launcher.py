@@ -8,6 +8,7 @@ import pytest
 
 from gear_bench import launcher
 from gear_bench.launcher import Bench, BenchError
+from gear_model.actuators import PLC_IO_DELAY_SCANS
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MEASURED_BLOCKS = ('/bench/daq/encoders', '/bench/daq/torque', '/bench/daq/accel', '/bench/drive/block',
@@ -94,7 +95,8 @@ def test_bench_lockstep_topic_setpoints_clean_stop_and_every_block_recorded(tmp_
     assert all(c == 0 for c in codes.values()), bench.failures()
     counts = bench.recorder_counts()
     for topic in MEASURED_BLOCKS:   # gear_pair stops at 2.5 s: 250 blocks of 10 ms, first to last
-        first = 1 if topic.endswith(('drive/block', 'brake/block')) else 0   # commands for block k+1
+        # commands computed from block k are for block k + PLC_IO_DELAY_SCANS
+        first = PLC_IO_DELAY_SCANS if topic.endswith(('drive/block', 'brake/block')) else 0
         assert counts[topic]['missing_blocks'] == 0, topic
         assert counts[topic]['first_seq'] == first, (topic, counts[topic])
         assert counts[topic]['received'] == 250, (topic, counts[topic])
@@ -120,7 +122,8 @@ def test_recording_problems_name_gaps_and_a_late_first_block(tmp_path):
     bag.mkdir()
     recording.write_sidecar(str(bag), {'topics': {
         '/bench/daq/encoders': {'received': 90, 'missing_blocks': 3, 'first_seq': 7, 'truth': False},
-        '/bench/drive/block': {'received': 100, 'missing_blocks': 0, 'first_seq': 1, 'truth': False}}})
+        '/bench/drive/block': {'received': 100, 'missing_blocks': 0, 'first_seq': PLC_IO_DELAY_SCANS,
+                               'truth': False}}})
     assert bench.recording_problems() == ['/bench/daq/encoders: 3 missing blocks',
                                           '/bench/daq/encoders: first recorded block 7, expected 0']
 

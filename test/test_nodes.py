@@ -27,7 +27,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import BrakeParameters, load_scenario
+from gear_model.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, BrakeParameters, load_scenario
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS
 from gear_model.geometry import GearGeometry
@@ -236,12 +236,15 @@ def test_sensor_blocks_share_the_plant_block_timing_without_gaps(run):
         assert got == plant, topic
         assert {b.fs_hz for b in run.blocks[topic]} == {FS}
         assert {b.n_samples for b in run.blocks[topic]} == {500}
-    # commands: seq k+1 is computed from plant block k and applies to block k+1
+    # commands: seq k+2 is computed from plant block k and applies to block k+2 (PLC I/O cycle)
     for topic in ('drive/block', 'brake/block'):
         seqs = [b.seq for b in run.blocks[topic]]
-        assert seqs == list(range(1, len(seqs) + 1)), topic
+        assert seqs == list(range(PLC_IO_DELAY_SCANS, PLC_IO_DELAY_SCANS + len(seqs))), topic
         assert all(b.t0_ns == b.seq * 10_000_000 for b in run.blocks[topic])
-    assert [c.clock.sec * 10**9 + c.clock.nanosec for c in run.clock][:3] == [10**7, 2 * 10**7, 3 * 10**7]
+    # /clock: the end of the last integrated block, every clock_period_s of bench time
+    period_ns = int(round(node_parameters(BENCH_YAML, 'gear_pair')['clock_period_s'] * 1e9))
+    clock_ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in run.clock]
+    assert clock_ns[:3] == [period_ns, 2 * period_ns, 3 * period_ns]
 
 
 def test_typed_topics_at_50_hz_stamped_in_bench_time(run):
@@ -263,11 +266,14 @@ def test_lockstep_plant_is_a_pure_function_of_the_commands(run):
     scenario = load_scenario(run.scenario)
     first = scenario.operating_points[0]
     plant = BenchPlant(scenario.plant_model(), FS, first.input_torque_nm, first.pinion_speed_rpm, True,
-                       p['operating_point_update_s'], p['operating_point_tolerance'])
-    drive = {b.seq: b.data[0, 0] for b in run.blocks['drive/block']}
+                       p['operating_point_update_s'], p['operating_point_tolerance'], p['speed_loop_bandwidth_hz'])
+    reference = {b.seq: b.channel('speed_reference[rpm]')[0] if b.channel('drive_enabled[-]')[0] else math.nan
+                 for b in run.blocks['drive/block']}
     brake = {b.seq: b.data[0, 0] for b in run.blocks['brake/block']}
     for block in run.blocks['truth/plant']:
-        replay = plant.advance(500, drive.get(block.seq, 0.0), brake.get(block.seq, 0.0))
+        rpm = reference.get(block.seq, math.nan)     # NaN: drive off
+        replay = plant.advance(500, 0.0, brake.get(block.seq, 0.0),
+                               speed_reference_rad_s=None if math.isnan(rpm) else rpm * RPM_TO_RAD_S)
         np.testing.assert_array_equal(replay, block.data, err_msg='block %d' % block.seq)
     assert block.channels == CHANNELS
 
@@ -304,7 +310,7 @@ def test_results_do_not_depend_on_the_speed_up(run, context, tmp_path):
     for topic in ('truth/plant', 'daq/encoders', 'drive/block', 'brake/block'):
         slow = {b.seq: b.data for b in collector.blocks[topic] if b.seq < n}
         fast = {b.seq: b.data for b in run.blocks[topic] if b.seq < n}
-        assert set(slow) == set(fast) and len(slow) >= n - 1, topic
+        assert set(slow) == set(fast) and len(slow) >= n - PLC_IO_DELAY_SCANS, topic
         for seq in slow:
             np.testing.assert_array_equal(slow[seq], fast[seq], err_msg='%s seq %d' % (topic, seq))
 
@@ -392,7 +398,8 @@ def test_brake_torque_follows_the_setpoint_step_with_its_configured_lags(run):
     """
     p = BrakeParameters.from_mapping(node_parameters(BENCH_YAML, 'brake'))
     torque = {b.seq: b.data[0, 0] for b in run.blocks['brake/block']}
-    step_seq = int(round(STEP_S / BLOCK_S))      # first command computed with the new setpoint
+    # first command computed with the new setpoint: from the plant block ending at STEP_S
+    step_seq = int(round(STEP_S / BLOCK_S)) - 1 + PLC_IO_DELAY_SCANS
     before = torque[step_seq - 1]
     half_h = 0.5 * p.hysteresis_current_a * p.torque_per_current_n_m_per_a
     low, high = 5.0 * 37 / 21, 10.0 * 37 / 21
@@ -465,7 +472,7 @@ def test_drive_refuses_900_rpm_and_the_watchdog_ramps_down(context, tmp_path):
     assert '800' in refused[0].status[0].message and 'permissible' in refused[0].status[0].message
     assert '900' in drive_log                    # logged with the reason
     assert status_values(refused[0])['setpoint[rpm]'] == '150.0'    # the old setpoint stays
-    speeds = {b.seq: b.data[0, 1] / 5.0 for b in collector.blocks['drive/block']}   # input shaft rpm
+    speeds = {b.seq: b.channel('motor_speed[rpm]')[0] / 5.0 for b in collector.blocks['drive/block']}   # input shaft rpm
     assert speeds[45] == pytest.approx(150.0, rel=0.03)             # running on the 150 rpm setpoint
     tripped = [m for m in status if status_values(m)['state'] == 'watchdog']
     assert tripped and tripped[0].status[0].level == DiagnosticStatus.ERROR

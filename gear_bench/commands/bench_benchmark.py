@@ -4,8 +4,9 @@
    time; CPU % of each node process from /proc/<pid>/stat (utime + stime over
    the wall time after a 1 s warm-up), overrun / lag / late-command counters
    from the nodes' status topics, recorder counts (missing blocks = drops).
-2. Lockstep, speed_up 0 (as fast as possible): sim seconds per wall second
-   from /clock sampled at 10 Hz wall, and the recorder's missing blocks. If
+2. Lockstep, speed_up 0 (as fast as possible): bench seconds per wall second
+   from gear_pair/status (bench time vs wall receive time, after 1 s of bench
+   time), and the recorder's missing blocks. If
    blocks were dropped, retried at a bounded speed-up (half the achieved one).
 3. Recorder alone: the five measured block topics published from this process
    at ``--recorder-factor`` times full rate (100 blocks/s each) for 3 s;
@@ -23,18 +24,15 @@ import time
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 
 import gear_bench
 from gear_bench import recording
 from gear_bench.launcher import BLOCK_TOPICS, Bench, BenchError
-from gear_bench.nodes.recorder import block_seq
 from gear_bench.ros_io import BLOCK_QOS, block_to_msg
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -60,26 +58,22 @@ def cpu_seconds(pid):
 
 
 class Monitor:
-    """rclpy node (own context and thread): last status of every node, (wall, sim) clock samples and,
-    in lockstep, the wall receive time of every truth/plant, drive/block and brake/block seq."""
+    """rclpy node (own context and thread, wall clock): the last status of every node and
+    (wall receive time, bench time) of every gear_pair status.
 
-    def __init__(self, namespace, lockstep):
+    It subscribes to the low-rate status topics only (no block topic, no /clock), so that the
+    measurement does not load the suite it measures.
+    """
+
+    def __init__(self, namespace):
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node('bench_benchmark', namespace=namespace, context=self.context,
-                         parameter_overrides=[Parameter('use_sim_time', value=lockstep)])
+        self.node = Node('bench_benchmark', namespace=namespace, context=self.context)
         self.status = {}
-        self.clock_samples = []
+        self.bench_time_samples = []       # (wall monotonic [s], gear_pair bench time [s])
         for topic in STATUS_TOPICS:
             self.node.create_subscription(DiagnosticArray, topic,
-                                          lambda m, t=topic: self.status.__setitem__(t, m), 10)
-        self.arrivals = {'truth/plant': {}, 'drive/block': {}, 'brake/block': {}}
-        if lockstep:
-            self.node.create_timer(0.1, self._sample, clock=Clock(clock_type=ClockType.STEADY_TIME))
-            for topic, seen in self.arrivals.items():
-                self.node.create_subscription(
-                    Float64MultiArray, topic, lambda raw, seen=seen: seen.setdefault(block_seq(raw), time.monotonic()),
-                    BLOCK_QOS, raw=True)
+                                          lambda m, t=topic: self._on_status(t, m), 10)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -92,10 +86,12 @@ class Monitor:
         except ExternalShutdownException:
             pass
 
-    def _sample(self):
-        sim = self.node.get_clock().now().nanoseconds * 1e-9
-        if sim > 0:
-            self.clock_samples.append((time.monotonic(), sim))
+    def _on_status(self, topic, msg):
+        self.status[topic] = msg
+        if topic == 'gear_pair/status':
+            values = {kv.key: kv.value for st in msg.status for kv in st.values}
+            if 'bench_time[s]' in values:
+                self.bench_time_samples.append((time.monotonic(), float(values['bench_time[s]'])))
 
     def counters(self):
         """{status topic: {key: value}} of the overrun / lag / late counters last reported."""
@@ -107,28 +103,12 @@ class Monitor:
                     out[topic] = vals
         return out
 
-    def speed_up(self, duration_s):
-        """Sim seconds per wall second while the plant ran (before it reached ``duration_s``)."""
-        s = [x for x in self.clock_samples if x[1] < duration_s - 1e-9]
+    def speed_up(self, duration_s, warm_up_s=1.0):
+        """Bench seconds per wall second between bench time ``warm_up_s`` and the end of the run."""
+        s = [x for x in self.bench_time_samples if warm_up_s <= x[1] < duration_s - 1e-9]
         if len(s) < 2 or s[-1][0] == s[0][0]:
             return None
         return (s[-1][1] - s[0][1]) / (s[-1][0] - s[0][0])
-
-    def cycle_ms(self):
-        """Median lockstep cycle split [ms]: truth k -> drive/brake k+1 (actuators) -> truth k+1 (plant)."""
-        truth, drive, brake = (self.arrivals[t] for t in ('truth/plant', 'drive/block', 'brake/block'))
-        act, plant = [], []
-        for k, t in truth.items():
-            if k + 1 in drive and k + 1 in brake and k + 1 in truth:
-                ready = max(drive[k + 1], brake[k + 1])
-                act.append(ready - t)
-                plant.append(truth[k + 1] - ready)
-        if not act:
-            return None
-        def med(x):
-            return round(1e3 * float(np.median(x)), 2)
-        return {'actuators_ms': med(act), 'plant_ms': med(plant), 'cycle_ms': med(np.add(act, plant)),
-                'mean_cycle_ms': round(1e3 * float(np.mean(np.add(act, plant))), 2), 'blocks': len(act)}
 
     def close(self):
         rclpy.try_shutdown(context=self.context)
@@ -146,12 +126,9 @@ def _drops(bench):
 
 
 def _run(scenario, duration_s, speed_up, workdir, tag):
-    # in lockstep the monitor subscribes to truth/plant too: count it in gear_pair's start gate
-    gate = {'gear_pair': {'start_subscribers': ['truth/plant=%d' % (1 + len(BLOCK_TOPICS))]}}
     bench = Bench(scenario=scenario, duration_s=duration_s, record=os.path.join(workdir, tag),
-                  speed_up=speed_up, log_dir=os.path.join(workdir, tag + '_logs'),
-                  overrides=gate if speed_up is not None else None)
-    monitor = Monitor(bench.namespace, bench.lockstep)
+                  speed_up=speed_up, log_dir=os.path.join(workdir, tag + '_logs'))
+    monitor = Monitor(bench.namespace)
     try:
         bench.start()
         deadline = time.monotonic() + 120
@@ -168,7 +145,6 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
                for n, p in bench.processes.items()}
         counters = monitor.counters()
         speed = monitor.speed_up(duration_s)
-        cycle = monitor.cycle_ms()
     finally:
         monitor.close()
         bench.stop()
@@ -178,7 +154,7 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
     return {'cpu_percent': cpu, 'cpu_total_percent': round(sum(cpu.values()), 1),
             'status_counters': counters, 'recorder': drops,
             'dropped_blocks': sum(d['missing_blocks'] or 0 for d in drops.values()),
-            'measured_speed_up': None if speed is None else round(speed, 2), 'lockstep_cycle': cycle}
+            'measured_speed_up': None if speed is None else round(speed, 2)}
 
 
 def recorder_throughput(factor, workdir, seconds=3.0):
@@ -193,7 +169,7 @@ def recorder_throughput(factor, workdir, seconds=3.0):
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = Node('recorder_benchmark_publisher', namespace=ns, context=context)
     try:
-        channels = {'daq/encoders': 4, 'daq/torque': 4, 'daq/accel': 2, 'drive/block': 2, 'brake/block': 2}
+        channels = {'daq/encoders': 4, 'daq/torque': 4, 'daq/accel': 2, 'drive/block': 3, 'brake/block': 2}
         pubs = {t: node.create_publisher(Float64MultiArray, t, BLOCK_QOS) for t in channels}
         deadline = time.monotonic() + 60
         while any(p.get_subscription_count() < 1 for p in pubs.values()):
@@ -259,10 +235,6 @@ def run(args):
         print('lockstep speed_up=%s: %s x real time, dropped blocks %d, CPU %% per node: %s, total %.1f %%' % (
             t['requested_speed_up'], t['measured_speed_up'], t['dropped_blocks'],
             ', '.join('%s %.0f' % kv for kv in t['cpu_percent'].items()), t['cpu_total_percent']))
-        if t['lockstep_cycle']:
-            print('  block cycle: median %(cycle_ms)s ms = truth k -> drive+brake k+1 %(actuators_ms)s ms '
-                  '+ -> truth k+1 %(plant_ms)s ms; mean %(mean_cycle_ms)s ms (%(blocks)d blocks)'
-                  % t['lockstep_cycle'])
     print('fastest lockstep speed-up without drops: %s x (target >= 10 x)' % result['fastest_speed_up_without_drops'])
     ra = result['recorder_alone']
     print('recorder alone at %s x full rate (5 block topics, %d blocks each): %d lost, %s MB' % (

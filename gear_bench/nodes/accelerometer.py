@@ -58,7 +58,7 @@ class Accelerometer(SensorNode):
 
 
 def main(args=None):
-    return run_node(Accelerometer, args, events_executor=True)
+    return run_node(Accelerometer, args)
 
 
 if __name__ == '__main__':

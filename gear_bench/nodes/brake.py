@@ -3,8 +3,9 @@
 One controller scan per plant block (10 ms; the plant block is only the scan
 clock, the brake reads no plant channel): runs
 :class:`gear_model.actuators.MagneticPowderBrake` and publishes the brake torque
-on the wheel shaft for the next block on ``brake/block`` (seq = plant seq + 1,
-lockstep protocol in docs/nodes.md) and its state on ``brake/status``.
+on the wheel shaft on ``brake/block`` for the block its output reaches (seq =
+plant seq + ``PLC_IO_DELAY_SCANS``, as the drive; lockstep protocol in
+docs/nodes.md) and its state on ``brake/status``.
 Setpoints: ``brake/setpoint_nm`` (std_msgs/Float64, torque on the wheel, torque
 mode), ``brake/setpoint_a`` (excitation current, current mode), the
 ``setpoint_nm`` / ``setpoint_a`` parameters, or the ``scenario`` program
@@ -19,7 +20,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from gear_bench.node_common import (OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, load_program, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import BrakeParameters, MagneticPowderBrake
+from gear_model.actuators import BRAKE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake
 
 _DEFAULTS = BrakeParameters()     # one set of defaults: the physics dataclass
 
@@ -109,8 +110,9 @@ class BrakeNode(Node):
         self.t_now_ns = t_next_ns
         self._run_program((t_next_ns - self.t_first_ns) * 1e-9)
         self.state = self.brake.scan(dt_s)
-        self._block_pub.publish(block_to_msg(t_next_ns, block.fs_hz, block.seq + 1,
-                                             ('brake_torque[N*m]', 'brake_current[A]'),
+        t_output_ns = block.t0_ns + PLC_IO_DELAY_SCANS * block.n_samples * block.period_ns
+        self._block_pub.publish(block_to_msg(t_output_ns, block.fs_hz, block.seq + PLC_IO_DELAY_SCANS,
+                                             BRAKE_BLOCK_CHANNELS,
                                              [[self.state.torque_n_m, self.state.current_a]]))
         self.scans += 1
         if self.scans % max(1, int(round(1.0 / (self.params.status_rate_hz * dt_s)))) == 0:
@@ -129,7 +131,7 @@ class BrakeNode(Node):
 
 
 def main(args=None):
-    return run_node(BrakeNode, args, events_executor=True)
+    return run_node(BrakeNode, args)
 
 
 if __name__ == '__main__':

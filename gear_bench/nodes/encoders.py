@@ -46,7 +46,7 @@ class Encoders(SensorNode):
 
 
 def main(args=None):
-    return run_node(Encoders, args, events_executor=True)
+    return run_node(Encoders, args)
 
 
 if __name__ == '__main__':

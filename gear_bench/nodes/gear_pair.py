@@ -1,9 +1,12 @@
 """gear_pair node: the steel-POM pair integrated block by block (real time or /clock lockstep).
 
 Mode ``plant``: the "physical" pair of the ``scenario`` (its model plus hidden
-effects), driven by ``drive/block`` and ``brake/block``; publishes ground
+effects), driven by ``drive/block`` (the PLC's speed reference to the servo
+drive, whose speed loop is integrated here with the plant:
+``speed_loop_bandwidth_hz``) and ``brake/block``; publishes ground
 truth on ``truth/plant`` (block of ``gear_model.dynamics.CHANNELS``, 500
-samples at 50 kHz), ``/clock`` in lockstep (``use_sim_time: true``) and
+samples at 50 kHz), ``/clock`` in lockstep (``use_sim_time: true``; every
+``clock_period_s`` of bench time, the end of the last integrated block) and
 ``gear_pair/status``. Lockstep protocol: docs/nodes.md.
 
 Mode ``predictor``: the user's ``model``, fed with the measured torque-meter
@@ -19,6 +22,7 @@ beyond ``operating_point_tolerance`` (relative), the stiffness (temperature,
 off-line meshing) is rebuilt with the state kept.
 """
 import collections
+import math
 import os
 import signal
 import sys
@@ -36,9 +40,9 @@ from gear_bench.node_common import (OK, WARN, NodeParameterError, ParamSpec, bui
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node,
                                     time_msg)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import RPM_TO_RAD_S, load_scenario
+from gear_model.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario
 from gear_model.bench_plant import BenchPlant
-from gear_model.dynamics import CHANNELS
+from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
 from gear_model.model import GearPairModel
 from gear_model.parameters import ParameterError
 
@@ -63,6 +67,13 @@ PARAMETERS = (
               min_value=0.01, max_value=1e4),
     ParamSpec('operating_point_tolerance', 0.05, 'relative change that rebuilds the stiffness [-]',
               min_value=1e-4, max_value=10.0),
+    ParamSpec('speed_loop_bandwidth_hz', DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
+              'speed loop following the speed reference [Hz]: plant mode, the servo drive\'s own loop '
+              '(speed mode, too fast for the 10 ms PLC scan: integrated with the plant); predictor mode, '
+              'the model\'s virtual loop on the measured speed', min_value=0.1, max_value=1000.0),
+    ParamSpec('clock_period_s', 0.05, 'lockstep: bench time between /clock messages [s], rounded to '
+              'whole blocks (every node with use_sim_time takes each one: about 70 us of CPU apiece)',
+              min_value=0.0, max_value=1.0),
     ParamSpec('status_rate_hz', 2.0, 'gear_pair/status rate [Hz of bench time]', min_value=0.01,
               max_value=100.0),
 )
@@ -110,7 +121,8 @@ class GearPairNode(Node):
             first = scenario.operating_points[0]
             self.plant = build_physics(
                 self, BenchPlant, scenario.plant_model(), p.sample_rate_hz, first.input_torque_nm,
-                first.pinion_speed_rpm, True, p.operating_point_update_s, p.operating_point_tolerance)
+                first.pinion_speed_rpm, True, p.operating_point_update_s, p.operating_point_tolerance,
+                p.speed_loop_bandwidth_hz)
             self._out_pub = self.create_publisher(Float64MultiArray, 'truth/plant', BLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, '/clock', DEFAULT_QOS) if self.lockstep else None
             self.create_subscription(Float64MultiArray, 'drive/block', self._on_drive, BLOCK_QOS)
@@ -122,7 +134,8 @@ class GearPairNode(Node):
             # built and warmed up now (spec + compiled kernel) so that the first measured
             # blocks do not pile up while it builds; restarted at the first block's operating point
             self.plant = build_physics(self, BenchPlant, self.model, p.sample_rate_hz, 5.0, 600.0, False,
-                                       p.operating_point_update_s, p.operating_point_tolerance)
+                                       p.operating_point_update_s, p.operating_point_tolerance,
+                                       p.speed_loop_bandwidth_hz)
             self.plant.advance(1, 0.0, 0.0)
             self.started = False
             self._measured = collections.deque()
@@ -134,9 +147,9 @@ class GearPairNode(Node):
         self._status_pub = self.create_publisher(DiagnosticArray, 'gear_pair/status', DEFAULT_QOS)
         self._cond = threading.Condition()
         self._stop = threading.Event()
-        self._drive = {}             # seq -> drive torque [N m]
+        self._drive = {}             # seq -> speed reference [rpm] at the input shaft, NaN = drive off
         self._brake = {}             # seq -> brake torque [N m]
-        self._last_command = {'drive': 0.0, 'brake': 0.0}   # real time: newest applied
+        self._last_command = {'drive': math.nan, 'brake': 0.0}   # real time: newest applied
         self.exit_code = 0
         self.blocks = 0
         self.overruns = 0
@@ -157,7 +170,8 @@ class GearPairNode(Node):
     def _on_drive(self, msg):
         block = msg_to_block(msg)
         with self._cond:
-            self._drive[block.seq] = float(block.channel('drive_torque[N*m]')[0])
+            on = block.channel('drive_enabled[-]')[0] > 0.5
+            self._drive[block.seq] = float(block.channel('speed_reference[rpm]')[0]) if on else math.nan
             self._cond.notify()
 
     def _on_brake(self, msg):
@@ -213,9 +227,9 @@ class GearPairNode(Node):
             self._stop.wait(0.05)
 
     def _commands(self, k):
-        """Drive and brake torque for block k (lockstep: wait for seq k)."""
-        if k == 0:
-            return 0.0, 0.0          # actuators start disabled
+        """Speed reference [rpm] (NaN: drive off) and brake torque for block k (lockstep: wait for seq k)."""
+        if k < PLC_IO_DELAY_SCANS:
+            return math.nan, 0.0     # no PLC output has reached the plant yet
         with self._cond:
             if self.lockstep:
                 while not self._stop.is_set() and (k not in self._drive or k not in self._brake):
@@ -270,9 +284,12 @@ class GearPairNode(Node):
         t_start = time.monotonic()
         self.t_start = t_start
         status_every = max(1, int(round(1.0 / (p.status_rate_hz * self.block_ns * 1e-9))))
+        clock_every = max(1, int(round(p.clock_period_s / (self.block_ns * 1e-9))))
         k = 0
         while not self._stop.is_set():
             if p.duration_s and k * self.block_ns >= p.duration_s * 1e9:
+                if self._clock_pub is not None and k % clock_every:
+                    self._clock_pub.publish(Clock(clock=time_msg(k * self.block_ns)))   # the end, exactly
                 self.waiting_for = 'duration_s reached'
                 self._publish_status(epoch_ns + k * self.block_ns)
                 self._stop.wait()
@@ -281,10 +298,12 @@ class GearPairNode(Node):
             commands = self._commands(k)
             if commands is None:
                 return
-            data = self.plant.advance(self.n, commands[0], commands[1])
+            reference_rpm, brake = commands
+            data = self.plant.advance(self.n, 0.0, brake, speed_reference_rad_s=(
+                None if math.isnan(reference_rpm) else reference_rpm * RPM_TO_RAD_S))
             t0_ns = epoch_ns + k * self.block_ns
             self._out_pub.publish(block_to_msg(t0_ns, p.sample_rate_hz, k, CHANNELS, data))
-            if self._clock_pub is not None:
+            if self._clock_pub is not None and (k + 1) % clock_every == 0:
                 self._clock_pub.publish(Clock(clock=time_msg(t0_ns + self.block_ns)))
             self.blocks = k + 1
             if k % status_every == 0:
@@ -402,7 +421,7 @@ class GearPairNode(Node):
 
 
 def main(args=None):
-    return run_node(GearPairNode, args, events_executor=True)
+    return run_node(GearPairNode, args)
 
 
 if __name__ == '__main__':

@@ -1,12 +1,17 @@
-"""servo_drive node: AC servo ECMA-C20807S / ASD-B2 (750 W) with the PLC speed loop and 5:1 reducer.
+"""servo_drive node: PLC + AC servo ECMA-C20807S / ASD-B2 (750 W, speed mode) with the 5:1 reducer.
 
 One PLC scan per plant block (10 ms): the drive reads its own motor encoder
-(the physical motor shaft: ``motor_angle[rad]`` of ``truth/plant``, the one
-ground-truth read allowed to an actuator, as a real drive reads its own
-encoder), runs :class:`gear_model.actuators.ServoDrive` and publishes the
-pinion-shaft torque for the next block on ``drive/block`` (seq = plant seq +
-1, see the lockstep protocol in docs/nodes.md) and its state on
-``drive/status``. Setpoints: ``drive/setpoint_rpm`` (std_msgs/Float64, rpm at
+and current (the physical motor shaft: ``motor_angle[rad]`` and
+``input_torque[N*m]`` of ``truth/plant``, the ground-truth reads allowed to an
+actuator, as a real drive reads its own encoder and current), runs
+:class:`gear_model.actuators.ServoDrive` (interlocks, ramp, watchdog) and
+publishes the ramped speed reference on ``drive/block`` (``speed_reference[rpm]``
+at the gear input shaft, ``drive_enabled[-]`` 1 or 0 = output off) for the block the PLC's output
+reaches, seq = plant seq + ``PLC_IO_DELAY_SCANS`` (2: inputs latched at the
+start of a scan, outputs written at its end; lockstep protocol in
+docs/nodes.md), and its state on ``drive/status``. The drive's PI speed loop
+runs far faster than the scan and is integrated with the plant by gear_pair
+(``speed_loop_bandwidth_hz``). Setpoints: ``drive/setpoint_rpm`` (std_msgs/Float64, rpm at
 the gear input shaft), the ``setpoint_rpm`` parameter, or the ``scenario``
 program. Refused setpoints are logged with the reason and flagged in the status.
 """
@@ -20,7 +25,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from gear_bench.node_common import (ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
                                     diagnostic_array, load_program, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import ServoDrive, ServoDriveParameters
+from gear_model.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
 
 _DEFAULTS = ServoDriveParameters()     # one set of defaults: the physics dataclass
 
@@ -46,15 +51,6 @@ PARAMETERS = (
               'setpoint ramp at the input shaft [rpm/s]', min_value=1.0, max_value=1e5),
     ParamSpec('stop_ramp_rate_rpm_per_s', _DEFAULTS.stop_ramp_rate_rpm_per_s,
               'watchdog stop ramp [rpm/s]', min_value=1.0, max_value=1e5),
-    ParamSpec('speed_kp_n_m_s_per_rad', _DEFAULTS.speed_kp_n_m_s_per_rad,
-              'PI proportional gain [N m s/rad]', min_value=0.0, max_value=100.0),
-    ParamSpec('speed_integral_time_s', _DEFAULTS.speed_integral_time_s,
-              'PI integral time [s]', min_value=1e-4, max_value=100.0),
-    ParamSpec('inertia_estimate_kg_m2', _DEFAULTS.inertia_estimate_kg_m2,
-              'load-observer inertia at the input shaft [kg m^2], 0 = off',
-              min_value=0.0, max_value=100.0),
-    ParamSpec('observer_time_s', _DEFAULTS.observer_time_s,
-              'load-observer low-pass time constant [s]', min_value=1e-4, max_value=10.0),
     ParamSpec('watchdog_timeout_s', _DEFAULTS.watchdog_timeout_s,
               'longest gap between setpoints [s]', min_value=0.01, max_value=3600.0),
     ParamSpec('status_rate_hz', 10.0,
@@ -120,10 +116,13 @@ class ServoDriveNode(Node):
         self.bench_time_s = (t_next_ns - self.t_first_ns) * 1e-9
         self.t_now_ns = t_next_ns
         self._run_program(self.bench_time_s)
-        self.cmd = self.drive.scan(self.bench_time_s, speed, dt_s)
-        self._block_pub.publish(block_to_msg(t_next_ns, block.fs_hz, block.seq + 1,
-                                             ('drive_torque[N*m]', 'motor_speed[rpm]'),
-                                             [[self.cmd.torque_n_m, self.cmd.motor_speed_rpm]]))
+        torque = float(np.mean(block.channel('input_torque[N*m]')))    # the drive's current measurement
+        self.cmd = self.drive.scan(self.bench_time_s, speed, torque, dt_s)
+        t_output_ns = block.t0_ns + PLC_IO_DELAY_SCANS * block.n_samples * block.period_ns
+        self._block_pub.publish(block_to_msg(t_output_ns, block.fs_hz, block.seq + PLC_IO_DELAY_SCANS,
+                                             DRIVE_BLOCK_CHANNELS,
+                                             [[self.cmd.speed_reference_rpm, float(self.cmd.enabled),
+                                               self.cmd.motor_speed_rpm]]))
         self.scans += 1
         every = max(1, int(round(1.0 / (self.params.status_rate_hz * dt_s))))
         if self.cmd.state != self.last_state or self.scans % every == 0:
@@ -142,11 +141,11 @@ class ServoDriveNode(Node):
         elif d.last_rejection:
             level, message = WARN, d.last_rejection
         elif state == 'torque_limit':
-            level, message = WARN, 'torque limit (peak torque or rated power)'
+            level, message = WARN, 'at the torque limit (peak torque or rated power)'
         else:
             level, message = OK, state
         values = {'state': state, 'setpoint_source': self.source, 'setpoint[rpm]': d.setpoint_rpm,
-                  'ramped_setpoint[rpm]': d.ramped_rpm, 'rejections': d.rejections,
+                  'speed_reference[rpm]': d.ramped_rpm, 'rejections': d.rejections,
                   'last_rejection': d.last_rejection}
         if c is not None:
             values.update({'input_speed[rpm]': c.input_speed_rpm, 'motor_speed[rpm]': c.motor_speed_rpm,
@@ -158,7 +157,7 @@ class ServoDriveNode(Node):
 
 
 def main(args=None):
-    return run_node(ServoDriveNode, args, events_executor=True)
+    return run_node(ServoDriveNode, args)
 
 
 if __name__ == '__main__':

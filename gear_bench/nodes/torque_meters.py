@@ -59,7 +59,7 @@ class TorqueMeters(SensorNode):
 
 
 def main(args=None):
-    return run_node(TorqueMeters, args, events_executor=True)
+    return run_node(TorqueMeters, args)
 
 
 if __name__ == '__main__':
