@@ -44,7 +44,7 @@ def test_segments_follow_the_program(null_bag):
         assert seg.input_torque_nm == pytest.approx(torque, rel=0.05)
         assert seg.output_torque_nm == pytest.approx(torque * 37 / 21, rel=0.05)
     # the brake lags its setpoint step at 2.6 s by 0.1-0.15 s: no condition holds the transition
-    assert segs[0].stop_s <= 2.7 and segs[1].start_s >= 2.6 + 0.3
+    assert segs[0].stop_s <= 2.7 + 1e-9 and segs[1].start_s >= 2.6 + 0.3
 
 
 def test_null_case_is_at_the_floor(null_bag, model):
@@ -103,7 +103,9 @@ def test_tooth_defect_is_located_on_its_wheel_tooth(model, tmp_path):
     (c,) = compare(load_measurement(tmp_path / 'bag'), model).conditions
     assert int(np.argmax(c.split['by_wheel_tooth_m'])) == 7
     assert 'wheel tooth 7 stands out' in c.words
-    assert 'spread over many wheel orders' in c.words
+    # 'many' or, with wheel order 1 listed on its own (the drive's speed loop answers the
+    # once-per-revolution stiffness loss), 'other' wheel orders
+    assert 'wheel orders and their sidebands (a local feature of one wheel revolution)' in c.words
 
 
 def test_find_segments_splits_at_steps_ramps_and_gaps():
