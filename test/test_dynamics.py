@@ -100,6 +100,15 @@ def test_stepper_in_500_sample_blocks_equals_one_batch(paper):
     assert full.shape == (2000, len(CHANNELS))
 
 
+def test_warm_up_leaves_the_state_alone(paper):
+    warm, cold = PlantStepper(paper, 50_000, 5.0, 600), PlantStepper(paper, 50_000, 5.0, 600)
+    before = warm.get_state()
+    warm.warm_up()
+    assert warm.get_state() == before
+    assert np.array_equal(warm.advance(500, 5.0, 8.8, speed_reference_rad_s=62.8),
+                          cold.advance(500, 5.0, 8.8, speed_reference_rad_s=62.8))
+
+
 def test_state_get_set_reproduces_the_continuation(paper):
     st = PlantStepper(paper, 50_000, 5.0, 600)
     st.advance(300, 5.0, 8.0)

@@ -123,6 +123,7 @@ class GearPairNode(Node):
                 self, BenchPlant, scenario.plant_model(), p.sample_rate_hz, first.input_torque_nm,
                 first.pinion_speed_rpm, True, p.operating_point_update_s, p.operating_point_tolerance,
                 p.speed_loop_bandwidth_hz)
+            self.plant.stepper.warm_up()     # the first kernel call would make block 0 late by ~0.1 s
             self._out_pub = self.create_publisher(Float64MultiArray, 'truth/plant', BLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, '/clock', DEFAULT_QOS) if self.lockstep else None
             self.create_subscription(Float64MultiArray, 'drive/block', self._on_drive, BLOCK_QOS)
