@@ -2,7 +2,7 @@
 
 1. Real time: the whole suite with the recorder for ``--duration`` s of bench
    time; CPU % of each node process from /proc/<pid>/stat (utime + stime over
-   the wall time after a 1 s warm-up), overrun / lag / late-command counters
+   the wall time from 1 s of bench time to the end of the integration), overrun / lag / late-command counters
    from the nodes' status topics, recorder counts (missing blocks = drops).
 2. Lockstep, speed_up 0 (as fast as possible): bench seconds per wall second
    from gear_pair/status (bench time vs wall receive time, after 1 s of bench
@@ -139,10 +139,15 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
             time.sleep(0.05)
         t_a = time.monotonic()
         cpu_a = {n: cpu_seconds(p.pid) for n, p in bench.processes.items()}
-        bench.wait(timeout_s=max(120.0, 5 * duration_s))
+        # CPU over the integration only: until the plant reaches the duration (not the drain after it)
+        deadline = time.monotonic() + max(120.0, 5 * duration_s)
+        while (bench.bench_time_s or 0.0) < duration_s - 1e-9 and time.monotonic() < deadline:
+            bench.check()
+            time.sleep(0.02)
         t_b = time.monotonic()
         cpu = {n: round(100.0 * (cpu_seconds(p.pid) - cpu_a[n]) / (t_b - t_a), 1)
                for n, p in bench.processes.items()}
+        bench.wait(timeout_s=max(120.0, 5 * duration_s))
         counters = monitor.counters()
         speed = monitor.speed_up(duration_s)
     finally:
