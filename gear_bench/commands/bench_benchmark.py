@@ -3,7 +3,8 @@
 1. Real time: the whole suite with the recorder for ``--duration`` s of bench
    time; CPU % of each node process from /proc/<pid>/stat (utime + stime over
    the wall time from 1 s of bench time to the end of the integration), overrun / lag / late-command counters
-   from the nodes' status topics, recorder counts (missing blocks = drops).
+   from the nodes' status topics, recorder counts (missing blocks) and the
+   analyzer's ``dropped_blocks``: both are drops.
 2. Lockstep, speed_up 0 (as fast as possible): bench seconds per wall second
    from gear_pair/status (bench time vs wall receive time, after 1 s of bench
    time), and the recorder's missing blocks. If
@@ -36,9 +37,9 @@ from gear_bench.launcher import BLOCK_TOPICS, Bench, BenchError
 from gear_bench.ros_io import BLOCK_QOS, block_to_msg
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
-#: status topics whose overrun / lag / late-command counters are reported (recorder drops: its counts)
-STATUS_TOPICS = ('gear_pair/status', 'drive/status', 'brake/status', 'analyzer/status')
-COUNTERS = ('overrun', 'lag[', 'late_')
+#: status topics whose overrun / lag / late-command / dropped-block counters are reported
+STATUS_TOPICS = ('gear_pair/status', 'drive/status', 'brake/status', 'analysis/metrics')
+COUNTERS = ('overrun', 'lag[', 'late_', 'dropped_blocks')
 
 
 def add_arguments(p):
@@ -156,9 +157,10 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
     if bench.failures():
         raise BenchError('; '.join(bench.failures()))
     drops = _drops(bench)
+    analyzer_drops = int(counters.get('analysis/metrics', {}).get('dropped_blocks', 0))
     return {'cpu_percent': cpu, 'cpu_total_percent': round(sum(cpu.values()), 1),
-            'status_counters': counters, 'recorder': drops,
-            'dropped_blocks': sum(d['missing_blocks'] or 0 for d in drops.values()),
+            'status_counters': counters, 'recorder': drops, 'analyzer_dropped_blocks': analyzer_drops,
+            'dropped_blocks': sum(d['missing_blocks'] or 0 for d in drops.values()) + analyzer_drops,
             'measured_speed_up': None if speed is None else round(speed, 2)}
 
 
@@ -235,7 +237,7 @@ def run(args):
         print('  %-14s %6.1f %%' % (n, c))
     print('  %-14s %6.1f %% of %d00 %%' % ('total', rt['cpu_total_percent'], result['cores']))
     print('  status counters: %s' % json.dumps(rt['status_counters'], sort_keys=True))
-    print('  recorder dropped blocks: %d' % rt['dropped_blocks'])
+    print('  dropped blocks (recorder + analyzer): %d' % rt['dropped_blocks'])
     for t in result['lockstep']:
         print('lockstep speed_up=%s: %s x real time, dropped blocks %d, CPU %% per node: %s, total %.1f %%' % (
             t['requested_speed_up'], t['measured_speed_up'], t['dropped_blocks'],

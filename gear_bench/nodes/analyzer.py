@@ -70,8 +70,10 @@ PARAMETERS = (
 #: metrics also published as std_msgs/Float64 on analysis/<name>
 PLOT_METRICS = ('dte_rms_m', 'max_dte_m', 'dte_mean_m', 'accel_rms_m_s2', 'mesh_frequency_hz',
                 'latency_s', 'residual_rms_m', 'residual_mean_m')
-#: blocks a lone encoder, accel or torque block waits for its partners (< the QoS depth 1000) [blocks]
-_PAIR_WAIT_BLOCKS = 150
+#: blocks a lone encoder, accel or torque block waits for its partners [blocks]: in real time the
+#: streams arrive within a few blocks of each other; in lockstep the plant does not wait for the
+#: sensor nodes, so one may fall behind another by up to the QoS depth (1000) at full speed-up
+_PAIR_WAIT_BLOCKS = {'real_time': 150, 'lockstep': 900}
 #: measured streams processed together, block by block in seq order
 _PAIRED = ('enc', 'acc', 'torque')
 
@@ -91,6 +93,8 @@ class AnalyzerNode(Node):
             raise NodeParameterError('analyzer', 'predictor_namespace', p.predictor_namespace,
                                      'an absolute namespace such as /predictor, or "" for none')
         self.geometry = geo
+        self.pair_wait_blocks = _PAIR_WAIT_BLOCKS[
+            'lockstep' if self.get_parameter('use_sim_time').value else 'real_time']
         self.analyzer = None          # built at the first block (its sample rate)
         self.pending = {}             # seq -> {'enc': Block, 'acc': Block}
         self.processed_seq = -1
@@ -155,7 +159,7 @@ class AnalyzerNode(Node):
             seq = min(self.pending)
             pair = self.pending[seq]
             complete = len(pair) == len(_PAIRED)
-            if not complete and max(self.pending) - seq < _PAIR_WAIT_BLOCKS:
+            if not complete and max(self.pending) - seq < self.pair_wait_blocks:
                 return
             del self.pending[seq]
             if self.processed_seq >= 0 and seq != self.processed_seq + 1:
