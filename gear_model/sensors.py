@@ -32,6 +32,13 @@ def _check(name, value, low, high, unit):
     return value
 
 
+def _seed(value):
+    """Validated noise seed (an integer >= 0) or ParameterError naming ``seed``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ParameterError('seed', value, 'an integer >= 0')
+    return int(value)
+
+
 def _column(channels, data, name):
     """Column ``name`` of a plant block, with a clear error if it is missing."""
     try:
@@ -181,7 +188,7 @@ class TorqueMeterModel:
         self._torque_filters = [_FirstOrderLowPass(f, sample_rate_hz)
                                 for f in (input_bandwidth_hz, output_bandwidth_hz)]
         self._speed_filter = _FirstOrderLowPass(speed_bandwidth_hz, sample_rate_hz)
-        self.rng = np.random.default_rng(int(seed))
+        self.rng = np.random.default_rng(_seed(seed))
 
     @classmethod
     def from_mapping(cls, mapping, sample_rate_hz=50_000):
@@ -279,7 +286,7 @@ class AccelerometerModel:
         self.source_gains = (loa_path_gain, x_path_gain * self.x_projection)
         self._paths = [_ResonantPath(loa_resonance_hz, loa_damping_ratio, sample_rate_hz),
                        _ResonantPath(x_resonance_hz, x_damping_ratio, sample_rate_hz)]
-        self.rng = np.random.default_rng(int(seed))
+        self.rng = np.random.default_rng(_seed(seed))
 
     @classmethod
     def from_mapping(cls, mapping, sample_rate_hz=50_000):

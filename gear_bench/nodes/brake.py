@@ -46,7 +46,8 @@ PARAMETERS = (
               'soft start/stop ramp of the wheel torque setpoint [N m/s]',
               min_value=0.01, max_value=1e6),
     ParamSpec('hysteresis_current_a', _DEFAULTS.hysteresis_current_a,
-              'magnetisation hysteresis width [A]', min_value=0.0, max_value=20.0),
+              'magnetisation hysteresis width [A], at most 0.2 x rated_current_a', min_value=0.0,
+              max_value=20.0),
     ParamSpec('status_rate_hz', 10.0,
               'brake/status rate [Hz of bench time]', min_value=0.1, max_value=100.0),
 )
