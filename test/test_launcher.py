@@ -107,8 +107,10 @@ def test_bench_lockstep_topic_setpoints_clean_stop_and_every_block_recorded(tmp_
     assert {'/bench/' + t for t in launcher.MEASURED_TOPICS['analyzer']} <= set(counts)   # subscribed
     assert not any(c['truth'] for c in counts.values())
     assert bench.recording_problems() == []
-    assert counts['/bench/drive/setpoint_rpm']['received'] >= 15
-    assert counts['/bench/brake/setpoint_nm']['received'] >= 15
+    # every 0.1 s of bench time = 25, but a sim-time timer that misses periods fires once: at full
+    # speed-up with /clock in 50 ms steps about every 0.2 s (12 measured); the watchdog is 1 s
+    assert counts['/bench/drive/setpoint_rpm']['received'] >= 10
+    assert counts['/bench/brake/setpoint_nm']['received'] >= 10
     enc = read_bag(bag).topics['/bench/daq/encoders']
     last = enc.time_ns >= enc.time_ns[-1] - 300_000_000
     rpm = np.polyfit(enc.time_ns[last] * 1e-9, enc.channel('pinion_angle')[last], 1)[0] * 60 / (2 * np.pi)

@@ -1,5 +1,6 @@
 """Issue 3: a 10 s /clock lockstep run of the whole suite gives the same analyzer
-metrics, to the last digit, at 1x and as fast as possible (same scenario, same seeds).
+metrics, to the last digit, at 1x and as fast as possible (same scenario, same seeds),
+residual metrics against a live predictor included.
 
 Both runs are real node processes started by the launcher and recorded by the
 recorder; the metrics are read back from the bags (analysis/metrics is a
@@ -8,6 +9,7 @@ updates) may differ; faster than real time the analyzer skips some updates
 (docs/analysis.md), so the updates present in both runs are compared, and the
 last one must be in both.
 """
+import os
 from pathlib import Path
 
 from rosbags.highlevel import AnyReader
@@ -16,6 +18,8 @@ from rosbags.typesys import Stores, get_typestore
 from gear_bench.launcher import Bench
 
 DURATION_S = 10.0
+PREDICTOR_MODEL = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                               'config', 'models', 'paper.yaml')
 #: metrics that measure the wall clock, not the bench
 PACE_DEPENDENT = ('latency_s', 'skipped_updates')
 
@@ -34,8 +38,8 @@ def analyzer_metrics(bag):
 
 def run_bench(tmp_path, speed_up):
     bag = str(tmp_path / ('bag_x%s' % speed_up))
-    with Bench(scenario='paper', duration_s=DURATION_S, record=bag, speed_up=speed_up,
-               log_dir=str(tmp_path / ('logs_x%s' % speed_up))) as bench:
+    with Bench(scenario='hidden_runout', duration_s=DURATION_S, record=bag, speed_up=speed_up,
+               log_dir=str(tmp_path / ('logs_x%s' % speed_up)), predictor=PREDICTOR_MODEL) as bench:
         bench.wait(timeout_s=240)
         assert bench.bench_time_s >= DURATION_S
     assert not bench.failures(), bench.failures()
@@ -52,3 +56,6 @@ def test_ten_second_lockstep_run_gives_identical_analyzer_metrics_at_1x_and_max(
         assert real_time[newest_sample_ns] == fastest[newest_sample_ns], newest_sample_ns
     last = real_time[max(common, key=int)]
     assert float(last['dte_rms_m']) > 0.0 and float(last['mesh_frequency_hz']) > 0.0
+    # the residual against the paper model sees the hidden runout, from every prediction
+    assert float(last['residual_rms_m']) > 0.0 and last['missing_predictions'] == '0'
+    assert last['dropped_blocks'] == '0'

@@ -2,7 +2,8 @@
 
 Subscribes only to measured topics: ``daq/encoders``, ``daq/accel``,
 ``daq/torque`` (never ``truth/*``) and, when ``predictor_namespace`` is set,
-``<predictor_namespace>/predicted`` (the model node in predictor mode).
+``<predictor_namespace>/predicted`` (the model node in predictor mode); the
+blocks of one seq are processed together, in seq order (docs/analysis.md).
 Physics: :class:`gear_model.analysis.StreamingAnalyzer` (Eq. 32 on the line
 of action, band-limited far below the encoder count order).
 
@@ -93,6 +94,10 @@ class AnalyzerNode(Node):
             raise NodeParameterError('analyzer', 'predictor_namespace', p.predictor_namespace,
                                      'an absolute namespace such as /predictor, or "" for none')
         self.geometry = geo
+        # with a predictor its block of each seq is paired too, so that the residual of an update
+        # uses the same predictions at any lockstep speed-up
+        self.paired = _PAIRED + (('pred',) if p.predictor_namespace else ())
+        self.missing_predictions = 0
         self.pair_wait_blocks = _PAIR_WAIT_BLOCKS[
             'lockstep' if self.get_parameter('use_sim_time').value else 'real_time']
         self.analyzer = None          # built at the first block (its sample rate)
@@ -144,10 +149,7 @@ class AnalyzerNode(Node):
         self._pair(msg_to_block(msg), 'torque')
 
     def _on_predicted(self, msg):
-        block = msg_to_block(msg)
-        self._ensure_analyzer(block)
-        self.analyzer.push_prediction(block.t0_ns, block.channel('dte'), block.channel('pinion_angle'),
-                                      block.channel('wheel_angle'))
+        self._pair(msg_to_block(msg), 'pred')
 
     def _pair(self, block, kind):
         """Process blocks in seq order once every stream of _PAIRED has them (drop lone ones after a while)."""
@@ -158,15 +160,21 @@ class AnalyzerNode(Node):
         while self.pending:
             seq = min(self.pending)
             pair = self.pending[seq]
-            complete = len(pair) == len(_PAIRED)
+            complete = len(pair) == len(self.paired)
             if not complete and max(self.pending) - seq < self.pair_wait_blocks:
                 return
             del self.pending[seq]
             if self.processed_seq >= 0 and seq != self.processed_seq + 1:
                 self.dropped_blocks += seq - self.processed_seq - 1
-            if not complete:
+            if any(kind not in pair for kind in _PAIRED):
                 self.dropped_blocks += 1
+            elif not complete:
+                self.missing_predictions += 1     # the measured blocks are there, the prediction is not
             self.processed_seq = seq
+            if 'pred' in pair:
+                b = pair['pred']
+                self.analyzer.push_prediction(b.t0_ns, b.channel('dte'), b.channel('pinion_angle'),
+                                              b.channel('wheel_angle'))
             if 'enc' in pair:
                 b = pair['enc']
                 self.analyzer.push_encoders(b.t0_ns, b.channel('pinion_angle'), b.channel('wheel_angle'))
@@ -208,6 +216,8 @@ class AnalyzerNode(Node):
         metrics['latency_s'] = (now_ns - newest) * 1e-9
         metrics['newest_sample_ns'] = newest
         metrics['dropped_blocks'] = self.dropped_blocks
+        if self.params.predictor_namespace:
+            metrics['missing_predictions'] = self.missing_predictions
         metrics['skipped_updates'] = self.skipped_updates
         metrics.update(self.torque)
         turning = not math.isnan(metrics['pinion_frequency_hz']) and metrics['pinion_frequency_hz'] > 0
