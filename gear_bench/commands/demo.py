@@ -11,8 +11,10 @@
    with plots, and finally the scenario's answer key (read from the scenario
    file only after the diagnosis is done; the diagnosis never sees it).
 
-Results land in ``--out`` (default ``demo_out/``): ``bag/``, ``report/``
-(Markdown + PNG), ``model_round<N>.yaml``, ``summary.json``, ``summary.md``.
+Results land in ``--out`` (default ``demo_out/<UTC time>/``, with the
+symlink ``demo_out/latest`` to the newest, so a second run keeps the first):
+``bag/``, ``report/`` (Markdown + PNG), ``model_round<N>.yaml``,
+``summary.json``, ``summary.md``.
 """
 import json
 import os
@@ -31,7 +33,8 @@ def add_arguments(p):
                    help='bench scenario with a hidden effect (default: hidden_runout; see config/scenarios/)')
     p.add_argument('--model', metavar='MODEL.yaml', default=None,
                    help='the model to start from (default: config/models/paper.yaml)')
-    p.add_argument('--out', default='demo_out', metavar='DIR', help='output directory (default demo_out/)')
+    p.add_argument('--out', default=None, metavar='DIR',
+                   help='output directory (default demo_out/<UTC time>/, demo_out/latest links to it)')
     p.add_argument('--speed-up', default='max', metavar='X',
                    help="/clock lockstep factor for the bench run; 'max' = as fast as possible "
                         "(default), 'realtime' = wall-clock paced without lockstep")
@@ -95,6 +98,14 @@ def _answer_key(scenario):
 def run(args):
     from gear_bench.bag_reader import BagError, load_measurement
     from gear_bench.commands.compare import write_report
+    if args.out is None:
+        args.out = os.path.join('demo_out', time.strftime('%Y%m%dT%H%M%SZ', time.gmtime()))
+        os.makedirs(args.out)
+        latest = os.path.join('demo_out', 'latest')
+        if os.path.islink(latest):
+            os.remove(latest)
+        if not os.path.exists(latest):
+            os.symlink(os.path.basename(args.out), latest)
     os.makedirs(args.out, exist_ok=True)
     bag = args.bag or os.path.join(args.out, 'bag')
     if args.bag is None:
