@@ -12,7 +12,12 @@
 3. Recorder alone: the five measured block topics published from this process
    at ``--recorder-factor`` times full rate (100 blocks/s each) for 3 s;
    blocks recorded vs published.
+4. Message cost: one truth/plant-sized block (500 x 12 float64) published from
+   this process at 1 kHz to a sink process spinning the EventsExecutor as the
+   nodes do; CPU per message of the publisher (less the same sleep loop without
+   publishing) and of the sink. This is the floor under every node's figure.
 """
+import resource
 import json
 import os
 import signal
@@ -35,6 +40,7 @@ import gear_bench
 from gear_bench import recording
 from gear_bench.launcher import BLOCK_TOPICS, Bench, BenchError
 from gear_bench.ros_io import BLOCK_QOS, block_to_msg
+from gear_model import blocks
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: status topics whose overrun / lag / late-command / dropped-block counters are reported
@@ -209,6 +215,84 @@ def recorder_throughput(factor, workdir, seconds=3.0):
                 sum(os.path.getsize(os.path.join(bag, f)) for f in os.listdir(bag)) / 1e6, 1)}
 
 
+MESSAGE_COST_TOPIC = '/bench_benchmark/message_cost'
+
+
+def _message_sink(n_messages):
+    """Sink process: take ``n_messages`` blocks as the nodes do, print CPU seconds per message."""
+    from rclpy.experimental import EventsExecutor
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = Node('message_cost_sink')
+    marks = []
+
+    def on_block(msg):
+        np.frombuffer(msg.data)
+        seq = blocks.parse_sample_label(msg.layout.dim[0].label)[2]
+        if (seq == 0 and not marks) or (seq == n_messages - 1 and len(marks) == 1):
+            marks.append(resource.getrusage(resource.RUSAGE_SELF))
+
+    node.create_subscription(Float64MultiArray, MESSAGE_COST_TOPIC, on_block, BLOCK_QOS)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    deadline = time.monotonic() + 120
+    while len(marks) < 2 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    if len(marks) == 2:
+        a, b = marks
+        print((b.ru_utime + b.ru_stime - a.ru_utime - a.ru_stime) / (n_messages - 1), flush=True)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def message_cost(n_messages=3000, rate_hz=1000.0):
+    """CPU per message [us] of a 500 x 12 float64 block: publisher and EventsExecutor subscriber."""
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(gear_bench.__file__))))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    sink = subprocess.Popen([sys.executable, '-m', 'gear_bench.commands.bench_benchmark', '--message-sink',
+                             str(n_messages)], env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = Node('message_cost_source', context=context)
+    pub = node.create_publisher(Float64MultiArray, MESSAGE_COST_TOPIC, BLOCK_QOS)
+    data = np.random.default_rng(0).normal(size=(500, 12))
+    names = ['c%d[-]' % i for i in range(12)]
+
+    def paced(publish):
+        """CPU seconds of this process over n_messages periods, publishing or not."""
+        c0 = resource.getrusage(resource.RUSAGE_SELF)
+        start = time.monotonic()
+        for k in range(n_messages):
+            if publish:
+                pub.publish(block_to_msg(k * 10_000_000, 50_000, k, names, data))
+            delay = start + (k + 1) / rate_hz - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        c1 = resource.getrusage(resource.RUSAGE_SELF)
+        return c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime
+
+    try:
+        deadline = time.monotonic() + 60
+        while pub.get_subscription_count() < 1:
+            if time.monotonic() > deadline or sink.poll() is not None:
+                raise BenchError('message cost: the sink did not subscribe within 60 s')
+            time.sleep(0.05)
+        time.sleep(0.5)
+        idle = paced(False)
+        busy = paced(True)
+        out, _ = sink.communicate(timeout=60)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        if sink.poll() is None:
+            sink.kill()
+    if not out.strip():
+        raise BenchError('message cost: the sink did not receive every message')
+    return {'messages': n_messages, 'rate_hz': rate_hz, 'values_per_message': data.size,
+            'publish_us': round(1e6 * (busy - idle) / n_messages, 1),
+            'receive_us': round(1e6 * float(out.strip()), 1)}
+
+
 def run(args):
     workdir = tempfile.mkdtemp(prefix='gear_bench_benchmark_')
     result = {'cores': os.cpu_count(), 'duration_s': args.duration, 'workdir': workdir}
@@ -224,6 +308,7 @@ def run(args):
         ok = [t['measured_speed_up'] for t in tries if not t['dropped_blocks'] and t['measured_speed_up']]
         result['fastest_speed_up_without_drops'] = max(ok) if ok else None
         result['recorder_alone'] = recorder_throughput(args.recorder_factor, workdir)
+        result['message_cost'] = message_cost()
     except BenchError as exc:
         print('bench-benchmark: %s' % exc)
         return 1
@@ -246,4 +331,11 @@ def run(args):
     ra = result['recorder_alone']
     print('recorder alone at %s x full rate (5 block topics, %d blocks each): %d lost, %s MB' % (
         ra['factor_achieved'], ra['published_per_topic'], ra['lost'], ra['bag_mb']))
+    mc = result['message_cost']
+    print('message cost (%d float64 per message, %g Hz, EventsExecutor sink): publish %s us, receive %s us '
+          'of CPU per message' % (mc['values_per_message'], mc['rate_hz'], mc['publish_us'], mc['receive_us']))
     return 0
+
+
+if __name__ == '__main__' and sys.argv[1:2] == ['--message-sink']:
+    _message_sink(int(sys.argv[2]))
