@@ -14,7 +14,6 @@ the generator shares no state with any analysis: it only writes files.
 """
 import collections
 import json
-import math
 import os
 from pathlib import Path
 
@@ -23,9 +22,9 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from gear_model import blocks
-from gear_model.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, RPM_TO_RAD_S,
-                                  BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
-                                  ServoDriveParameters)
+from gear_model.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters,
+                                  MagneticPowderBrake, OperatingPoint, ServoDrive, ServoDriveParameters,
+                                  speed_reference_rad_s)
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
 from gear_model.parameters import ParameterError, default_config_path
@@ -157,10 +156,10 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
                '/bench/drive/block': [], '/bench/brake/block': []}
     starts = np.cumsum([0.0] + [op.duration_s for op in ops])
     n_blocks = int(round(starts[-1] / block_s))
-    step, prev_motor_angle = -1, 0.0
-    # (speed reference [rpm], brake torque [N m]) in flight: the plant applies at block k the
-    # commands from block k - delay (drive off before the first)
-    in_flight = collections.deque([(math.nan, 0.0)] * PLC_IO_DELAY_SCANS)
+    step = -1
+    # (speed reference [rad/s] or None = drive off, brake torque [N m]) in flight: the plant
+    # applies at block k the commands from block k - delay (drive off before the first)
+    in_flight = collections.deque([(None, 0.0)] * PLC_IO_DELAY_SCANS)
     for k in range(n_blocks):
         t0_ns = k * n * period_ns
         t_start = k * block_s
@@ -171,18 +170,14 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
             drive.request_setpoint(op.pinion_speed_rpm, t_start)
             brake.request_torque(op.input_torque_nm * z2 / z1)
         drive.feed_watchdog(t_start)
-        reference_rpm, brake_torque = in_flight.popleft()
-        truth = plant.advance(n, 0.0, brake_torque, speed_reference_rad_s=(
-            None if math.isnan(reference_rpm) else reference_rpm * RPM_TO_RAD_S))
+        reference_rad_s, brake_torque = in_flight.popleft()
+        truth = plant.advance(n, 0.0, brake_torque, speed_reference_rad_s=reference_rad_s)
         for topic, sensor in (('/bench/daq/encoders', encoders), ('/bench/daq/torque', torque),
                               ('/bench/daq/accel', accel)):
             streams[topic].append((t0_ns, fs, k, sensor.CHANNELS, sensor.measure(CHANNELS, truth)))
-        motor_angle = truth[-1, CHANNELS.index('motor_angle[rad]')]
-        cmd = drive.scan(t_start + block_s, (motor_angle - prev_motor_angle) / block_s,
-                         float(np.mean(truth[:, CHANNELS.index('input_torque[N*m]')])), block_s)
-        prev_motor_angle = motor_angle
+        cmd = drive.scan_plant_block(t_start + block_s, CHANNELS, truth, block_s)
         state = brake.scan(block_s)
-        in_flight.append((cmd.speed_reference_rpm if cmd.enabled else math.nan, state.torque_n_m))
+        in_flight.append((speed_reference_rad_s(cmd.speed_reference_rpm, cmd.enabled), state.torque_n_m))
         seq_out = k + PLC_IO_DELAY_SCANS
         t_out = seq_out * n * period_ns
         streams['/bench/drive/block'].append((t_out, fs // n, seq_out,

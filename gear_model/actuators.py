@@ -17,6 +17,7 @@ import math
 import os
 from dataclasses import dataclass, fields
 
+import numpy as np
 import yaml
 
 from gear_model.model import GearPairModel
@@ -25,7 +26,7 @@ from gear_model.parameters import ParameterError, default_config_path, load_para
 __all__ = ['ServoDriveParameters', 'ServoDrive', 'DriveCommand',
            'BrakeParameters', 'MagneticPowderBrake', 'BrakeState',
            'OperatingPoint', 'Scenario', 'load_scenario', 'RPM_TO_RAD_S', 'PLC_IO_DELAY_SCANS',
-           'DRIVE_BLOCK_CHANNELS', 'BRAKE_BLOCK_CHANNELS']
+           'DRIVE_BLOCK_CHANNELS', 'BRAKE_BLOCK_CHANNELS', 'speed_reference_rad_s']
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 #: Time constant of the drive's load estimate used by the rated-power interlock [s].
@@ -39,6 +40,11 @@ PLC_IO_DELAY_SCANS = 2
 #: Channels of the one-sample drive and brake blocks (drive/block, brake/block).
 DRIVE_BLOCK_CHANNELS = ('speed_reference[rpm]', 'drive_enabled[-]', 'motor_speed[rpm]')
 BRAKE_BLOCK_CHANNELS = ('brake_torque[N*m]', 'brake_current[A]')
+
+
+def speed_reference_rad_s(speed_reference_rpm, enabled):
+    """The plant's ``speed_reference_rad_s`` for a drive command: rad/s, or None (drive off, no torque)."""
+    return speed_reference_rpm * RPM_TO_RAD_S if enabled else None
 
 
 def _check(name, value, low, high, unit):
@@ -178,6 +184,7 @@ class ServoDrive:
         self.ramped_rpm = 0.0              # ramped reference [rpm]
         self.load_estimate_n_m = 0.0       # delivered torque low-passed (LOAD_ESTIMATE_TIME_S) [N m]
         self.last_setpoint_s = None        # bench time of the last accepted/refreshed setpoint
+        self.last_motor_angle_rad = None   # motor encoder at the end of the previous plant block
         self.watchdog_tripped = False
         self.last_rejection = ''           # reason of the last refused setpoint
         self.rejections = 0
@@ -238,6 +245,24 @@ class ServoDrive:
         """A setpoint source (topic or program) is alive at bench time ``t_s``."""
         self.last_setpoint_s = t_s
         self.watchdog_tripped = False
+
+    def scan_plant_block(self, t_s, channels, data, dt_s):
+        """One scan on the plant block just ended, read as the drive reads it.
+
+        Speed: its motor encoder's angle difference over the scan
+        (``motor_angle[rad]``, on the input-shaft side; the first block: its mean
+        ``pinion_speed[rad/s]``); torque: its current measurement (mean
+        ``input_torque[N*m]``). ``channels`` names the columns of ``data``
+        (``gear_model.dynamics.CHANNELS``). Returns :meth:`scan`'s DriveCommand.
+        """
+        channels = list(channels)
+        angle = float(data[-1, channels.index('motor_angle[rad]')])
+        if self.last_motor_angle_rad is None:
+            speed = float(np.mean(data[:, channels.index('pinion_speed[rad/s]')]))
+        else:
+            speed = (angle - self.last_motor_angle_rad) / dt_s
+        self.last_motor_angle_rad = angle
+        return self.scan(t_s, speed, float(np.mean(data[:, channels.index('input_torque[N*m]')])), dt_s)
 
     def scan(self, t_s, input_speed_rad_s, input_torque_nm, dt_s):
         """One PLC scan.

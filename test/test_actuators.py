@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ProgramCursor,
-                                  RPM_TO_RAD_S, ServoDrive, ServoDriveParameters, load_scenario)
+                                  RPM_TO_RAD_S, ServoDrive, ServoDriveParameters, load_scenario,
+                                  speed_reference_rad_s)
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS
 from gear_model.parameters import ParameterError
@@ -29,25 +30,21 @@ def run_bench(drive, brake, n_scans, scenario='paper', events=(), feed_until_s=m
     """
     sc = load_scenario(os.path.join(REPO, 'config', 'scenarios', scenario + '.yaml'))
     plant = BenchPlant(sc.plant_model(), 50_000, 5.0, 600.0, True, 0.5, 0.05)
-    pending = collections.deque([(math.nan, 0.0)] * (PLC_IO_DELAY_SCANS + extra_delay_scans))
-    speeds, commands, angle = [], [], 0.0
+    pending = collections.deque([(None, 0.0)] * (PLC_IO_DELAY_SCANS + extra_delay_scans))
+    speeds, commands = [], []
     events = dict(events)
     for k in range(n_scans):
         if k in events:
             events[k]()
-        reference_rpm, load = pending.popleft()
-        truth = plant.advance(N, 0.0, load, speed_reference_rad_s=(
-            None if math.isnan(reference_rpm) else reference_rpm * RPM_TO_RAD_S))
+        reference_rad_s, load = pending.popleft()
+        truth = plant.advance(N, 0.0, load, speed_reference_rad_s=reference_rad_s)
         speeds.append(truth[:, CHANNELS.index('pinion_speed[rad/s]')].mean() / RPM_TO_RAD_S)
         t = (k + 1) * DT
         if t < feed_until_s:
             drive.feed_watchdog(t)
-        motor = truth[-1, CHANNELS.index('motor_angle[rad]')]
-        commands.append(drive.scan(t, (motor - angle) / DT,
-                                   truth[:, CHANNELS.index('input_torque[N*m]')].mean(), DT))
-        angle = motor
-        cmd = commands[-1]
-        pending.append((cmd.speed_reference_rpm if cmd.enabled else math.nan, brake.scan(DT).torque_n_m))
+        cmd = drive.scan_plant_block(t, CHANNELS, truth, DT)
+        commands.append(cmd)
+        pending.append((speed_reference_rad_s(cmd.speed_reference_rpm, cmd.enabled), brake.scan(DT).torque_n_m))
     return np.array(speeds), commands
 
 

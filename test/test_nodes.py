@@ -27,7 +27,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, BrakeParameters, load_scenario
+from gear_model.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS
 from gear_model.geometry import GearGeometry
@@ -267,13 +267,11 @@ def test_lockstep_plant_is_a_pure_function_of_the_commands(run):
     first = scenario.operating_points[0]
     plant = BenchPlant(scenario.plant_model(), FS, first.input_torque_nm, first.pinion_speed_rpm, True,
                        p['operating_point_update_s'], p['operating_point_tolerance'], p['speed_loop_bandwidth_hz'])
-    reference = {b.seq: b.channel('speed_reference[rpm]')[0] if b.channel('drive_enabled[-]')[0] else math.nan
+    reference = {b.seq: speed_reference_rad_s(b.channel('speed_reference[rpm]')[0], b.channel('drive_enabled[-]')[0])
                  for b in run.blocks['drive/block']}
     brake = {b.seq: b.data[0, 0] for b in run.blocks['brake/block']}
-    for block in run.blocks['truth/plant']:
-        rpm = reference.get(block.seq, math.nan)     # NaN: drive off
-        replay = plant.advance(500, 0.0, brake.get(block.seq, 0.0),
-                               speed_reference_rad_s=None if math.isnan(rpm) else rpm * RPM_TO_RAD_S)
+    for block in run.blocks['truth/plant']:      # before the first command: drive off, no brake
+        replay = plant.advance(500, 0.0, brake.get(block.seq, 0.0), speed_reference_rad_s=reference.get(block.seq))
         np.testing.assert_array_equal(replay, block.data, err_msg='block %d' % block.seq)
     assert block.channels == CHANNELS
 

@@ -170,12 +170,18 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
             'measured_speed_up': None if speed is None else round(speed, 2)}
 
 
+def _child_env():
+    """Environment of a child process of this benchmark: this package on the path, local discovery."""
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(gear_bench.__file__))))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return env
+
+
 def recorder_throughput(factor, workdir, seconds=3.0):
     """Recorder process fed the measured block topics at ``factor`` x 100 blocks/s each."""
     ns = '/recorder_benchmark'
     bag = os.path.join(workdir, 'recorder_x%g' % factor)
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(gear_bench.__file__))))
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = _child_env()
     rec = subprocess.Popen([sys.executable, '-m', 'gear_bench.nodes.recorder', '--ros-args', '-r', '__ns:=' + ns,
                             '-p', 'bag_path:=' + bag], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = Context()
@@ -247,8 +253,7 @@ def _message_sink(n_messages):
 
 def message_cost(n_messages=3000, rate_hz=1000.0):
     """CPU per message [us] of a 500 x 12 float64 block: publisher and EventsExecutor subscriber."""
-    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(os.path.abspath(gear_bench.__file__))))
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = _child_env()
     sink = subprocess.Popen([sys.executable, '-m', 'gear_bench.commands.bench_benchmark', '--message-sink',
                              str(n_messages)], env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     context = Context()

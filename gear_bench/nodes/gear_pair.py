@@ -22,7 +22,6 @@ beyond ``operating_point_tolerance`` (relative), the stiffness (temperature,
 off-line meshing) is rebuilt with the state kept.
 """
 import collections
-import math
 import os
 import signal
 import sys
@@ -40,7 +39,7 @@ from gear_bench.node_common import (OK, WARN, NodeParameterError, ParamSpec, bui
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node,
                                     time_msg)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario
+from gear_model.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario, speed_reference_rad_s
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
 from gear_model.model import GearPairModel
@@ -148,9 +147,9 @@ class GearPairNode(Node):
         self._status_pub = self.create_publisher(DiagnosticArray, 'gear_pair/status', DEFAULT_QOS)
         self._cond = threading.Condition()
         self._stop = threading.Event()
-        self._drive = {}             # seq -> speed reference [rpm] at the input shaft, NaN = drive off
+        self._drive = {}             # seq -> speed reference [rad/s] at the input shaft, None = drive off
         self._brake = {}             # seq -> brake torque [N m]
-        self._last_command = {'drive': math.nan, 'brake': 0.0}   # real time: newest applied
+        self._last_command = {'drive': None, 'brake': 0.0}   # real time: newest applied
         self.exit_code = 0
         self.blocks = 0
         self.overruns = 0
@@ -171,8 +170,8 @@ class GearPairNode(Node):
     def _on_drive(self, msg):
         block = msg_to_block(msg)
         with self._cond:
-            on = block.channel('drive_enabled[-]')[0] > 0.5
-            self._drive[block.seq] = float(block.channel('speed_reference[rpm]')[0]) if on else math.nan
+            self._drive[block.seq] = speed_reference_rad_s(float(block.channel('speed_reference[rpm]')[0]),
+                                                           block.channel('drive_enabled[-]')[0] > 0.5)
             self._cond.notify()
 
     def _on_brake(self, msg):
@@ -228,9 +227,9 @@ class GearPairNode(Node):
             self._stop.wait(0.05)
 
     def _commands(self, k):
-        """Speed reference [rpm] (NaN: drive off) and brake torque for block k (lockstep: wait for seq k)."""
+        """Speed reference [rad/s] (None: drive off) and brake torque for block k (lockstep: wait for seq k)."""
         if k < PLC_IO_DELAY_SCANS:
-            return math.nan, 0.0     # no PLC output has reached the plant yet
+            return None, 0.0         # no PLC output has reached the plant yet
         with self._cond:
             if self.lockstep:
                 while not self._stop.is_set() and (k not in self._drive or k not in self._brake):
@@ -299,9 +298,8 @@ class GearPairNode(Node):
             commands = self._commands(k)
             if commands is None:
                 return
-            reference_rpm, brake = commands
-            data = self.plant.advance(self.n, 0.0, brake, speed_reference_rad_s=(
-                None if math.isnan(reference_rpm) else reference_rpm * RPM_TO_RAD_S))
+            reference_rad_s, brake = commands
+            data = self.plant.advance(self.n, 0.0, brake, speed_reference_rad_s=reference_rad_s)
             t0_ns = epoch_ns + k * self.block_ns
             self._out_pub.publish(block_to_msg(t0_ns, p.sample_rate_hz, k, CHANNELS, data))
             if self._clock_pub is not None and (k + 1) % clock_every == 0:

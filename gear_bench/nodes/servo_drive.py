@@ -17,7 +17,6 @@ program. Refused setpoints are logged with the reason and flagged in the status.
 """
 import sys
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
@@ -72,7 +71,6 @@ class ServoDriveNode(Node):
         self.t_first_ns = None
         self.bench_time_s = 0.0         # bench time since the first plant block [s]
         self.t_now_ns = 0               # bench time stamp of the latest scan [ns]
-        self.last_angle_rad = None
         self.last_state = None
         self.scans = 0
         self.cmd = None
@@ -104,20 +102,14 @@ class ServoDriveNode(Node):
 
     def _on_plant(self, msg):
         block = msg_to_block(msg)
-        angle = block.channel('motor_angle[rad]')
         dt_s = block.n_samples / block.fs_hz
-        if self.last_angle_rad is None:
+        if self.t_first_ns is None:
             self.t_first_ns = block.t0_ns
-            speed = float(np.mean(block.channel('pinion_speed[rad/s]')))
-        else:
-            speed = (angle[-1] - self.last_angle_rad) / dt_s   # encoder count difference over the scan
-        self.last_angle_rad = angle[-1]
         t_next_ns = block.t0_ns + block.n_samples * block.period_ns
         self.bench_time_s = (t_next_ns - self.t_first_ns) * 1e-9
         self.t_now_ns = t_next_ns
         self._run_program(self.bench_time_s)
-        torque = float(np.mean(block.channel('input_torque[N*m]')))    # the drive's current measurement
-        self.cmd = self.drive.scan(self.bench_time_s, speed, torque, dt_s)
+        self.cmd = self.drive.scan_plant_block(self.bench_time_s, block.channels, block.data, dt_s)
         t_output_ns = block.t0_ns + PLC_IO_DELAY_SCANS * block.n_samples * block.period_ns
         self._block_pub.publish(block_to_msg(t_output_ns, block.fs_hz, block.seq + PLC_IO_DELAY_SCANS,
                                              DRIVE_BLOCK_CHANNELS,
