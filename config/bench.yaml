@@ -68,6 +68,8 @@
     output_noise_std_n_m: 0.01   # (ASSUMED, 50 N m meter)
     input_offset_n_m: 0.01       # zero offset [N m] (ASSUMED)
     output_offset_n_m: -0.02
+    input_gain: 1.0              # span: measured / true torque [-] (calibrated meter)
+    output_gain: 1.0
     speed_bandwidth_hz: 100.0    # speed channel -3 dB [Hz] (ASSUMED)
     speed_resolution_rpm: 0.1    # speed quantization [rpm]
     seed: 1                      # noise generator seed

@@ -30,9 +30,10 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from gear_bench import recording
-from gear_model import blocks
+from gear_model import blocks, chain
 from gear_model.actuators import DRIVE_BLOCK_CHANNELS
-from gear_model.compare import Measurement
+from gear_model.measurement import Measurement
+from gear_model.parameters import ParameterError
 
 __all__ = ['BagError', 'TopicSamples', 'BagData', 'read_bag', 'load_measurement',
            'BLOCK_TYPE', 'REQUIRED_TOPICS', 'OPTIONAL_TOPICS']
@@ -98,13 +99,15 @@ class TopicSamples:
 
 @dataclass
 class BagData:
-    """Decoded bag: ``topics`` {name: TopicSamples}, ``namespace``, ``storage``, ``warnings``."""
+    """Decoded bag: ``topics`` {name: TopicSamples}, ``namespace``, ``storage``, ``warnings``,
+    ``sensor_parameters`` {node: {parameter: value}} recorded on ``daq/sensor_parameters``."""
 
     path: str
     namespace: str
     storage: str
     topics: dict
     warnings: list = field(default_factory=list)
+    sensor_parameters: dict = field(default_factory=dict)
 
     def measured(self, relative):
         """TopicSamples of ``<namespace>/<relative>`` (e.g. 'daq/encoders')."""
@@ -258,9 +261,15 @@ def read_bag(path, include_truth=False, topics=None):
             wanted.update({t: t[len(ns) + 1:] for t in names if t.startswith(ns + '/truth/')
                            and names[t] == BLOCK_TYPE})
         decoded = {t: [] for t in wanted}
-        conns = [c for c in reader.connections if c.topic in wanted]
+        sensor_topic = ns + '/' + chain.SENSOR_PARAMETERS_TOPIC
+        sensor_texts = []
+        conns = [c for c in reader.connections if c.topic in wanted
+                 or (c.topic == sensor_topic and c.msgtype == 'std_msgs/msg/String')]
         for conn, _, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == sensor_topic:
+                sensor_texts.append(msg.data)
+                continue
             dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
             try:
                 decoded[conn.topic].append(blocks.decode(dims, msg.data))
@@ -278,7 +287,11 @@ def read_bag(path, include_truth=False, topics=None):
         for ch in REQUIRED_TOPICS.get(rel, ()) + OPTIONAL_TOPICS.get(rel, ()):
             ts.channel(ch)
         out[topic] = ts
-    bag = BagData(path, ns, storage, out, warnings)
+    try:
+        sensors = chain.parse_sensor_parameters(sensor_texts)
+    except ParameterError as exc:
+        raise BagError('bag %s: %s' % (path, exc)) from None
+    bag = BagData(path, ns, storage, out, warnings, sensors)
     enc_topic = ns + '/daq/encoders'
     if enc_topic in out:
         wheel_turns = np.ptp(out[enc_topic].channel('wheel_angle')) / (2 * np.pi)
@@ -289,9 +302,9 @@ def read_bag(path, include_truth=False, topics=None):
 
 
 def load_measurement(path, **segment_options):
-    """Read a bag and build :class:`gear_model.compare.Measurement` (segments found).
+    """Read a bag and build :class:`gear_model.measurement.Measurement` (segments found).
 
-    ``segment_options`` go to :func:`gear_model.compare.find_segments`.
+    ``segment_options`` go to :func:`gear_model.measurement.find_segments`.
     """
     bag = read_bag(path)
     return Measurement.from_bag(bag, **segment_options)

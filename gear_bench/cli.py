@@ -11,9 +11,11 @@ COMMANDS = {
     'demo': ('demo', 'bench demo: hidden-effect scenario, record, analyze, diagnose'),
     'bench-benchmark': ('bench_benchmark', 'suite CPU and speed-up benchmark'),
     'bag-recover': ('bag_recover', 'recover a bag whose recorder was killed'),
+    'calibrate': ('calibrate', 'fit the bench values and the sensor chain to a healthy run'),
     'compare': ('compare', 'compare a bag with the model'),
     'diagnose': ('diagnose', 'find the physical effect the model is missing'),
     'diagnose-benchmark': ('diagnose_benchmark', 'time a diagnosis of a 10 s bag'),
+    'calibrate-benchmark': ('calibrate_benchmark', 'time a calibration of a 10 s two-load bag'),
 }
 
 

@@ -21,16 +21,16 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from gear_model import blocks
-from gear_model.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters,
-                                  MagneticPowderBrake, OperatingPoint, ServoDrive, ServoDriveParameters,
-                                  speed_reference_rad_s)
+from gear_model import blocks, chain
+from gear_model.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, RPM_TO_RAD_S,
+                                  BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
+                                  ServoDriveParameters, speed_reference_rad_s)
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
 from gear_model.parameters import ParameterError, default_config_path
 from gear_model.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel, node_parameters
 
-__all__ = ['write_block_bag', 'synthesize_bag', 'BLOCK_SAMPLES']
+__all__ = ['write_block_bag', 'synthesize_bag', 'sensor_parameter_messages', 'BLOCK_SAMPLES']
 
 #: samples per DAQ block (10 ms at 50 kHz), as the bench
 BLOCK_SAMPLES = 500
@@ -88,26 +88,48 @@ def write_block_bag(path, streams, storage='mcap', extra_messages=()):
     return path
 
 
-def _sensor_mapping(sensor_config, node):
-    return node_parameters(sensor_config, node) if sensor_config and os.path.exists(sensor_config) else {}
+def _node_mapping(sensor_config, node, overrides):
+    """Parameters of ``node``: the ROS params file's, then ``overrides[node]`` on top."""
+    mapping = node_parameters(sensor_config, node) if sensor_config and os.path.exists(sensor_config) else {}
+    mapping.update((overrides or {}).get(node) or {})
+    return mapping
+
+
+def sensor_parameter_messages(typestore, stamp_ns, mappings):
+    """``(topic, msgtype, stamp, msg)`` of :data:`gear_model.chain.SENSOR_PARAMETERS_TOPIC`, one per node."""
+    string = typestore.types['std_msgs/msg/String']
+    return [('/bench/' + chain.SENSOR_PARAMETERS_TOPIC, 'std_msgs/msg/String', stamp_ns,
+             string(data=chain.sensor_parameters_json(node, mapping)))
+            for node, mapping in mappings.items()]
 
 
 def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_path=None,
-                   sample_rate_hz=50_000, block_samples=BLOCK_SAMPLES, sensor_config=None):
+                   sample_rate_hz=50_000, block_samples=BLOCK_SAMPLES, sensor_config=None,
+                   sensor_parameters=None, start='rest', initial_pinion_angle_rad=0.0,
+                   speed_loop_bandwidth_hz=None, record_sensor_parameters=True):
     """Run the bench offline (lockstep, docs/nodes.md) and write its measured topics to a bag.
 
-    The plant is the bench's (:class:`gear_model.bench_plant.BenchPlant`:
-    starts at rest, flanks touching, and rebuilds its stiffness for the
-    running operating point); the servo drive and the brake run
-    ``operating_points`` as their program (setpoint at each step's start, the
-    brake at ``input_torque * z2/z1``), one PLC scan per block (the drive in
-    speed mode: its speed loop is the plant's, ``drive_speed_loop_bandwidth_hz``
-    of the gear_pair section), with the PLC
-    input-process-output delay: the commands computed from block ``k`` are
-    published as drive/brake block ``k + PLC_IO_DELAY_SCANS`` (stamped with
-    that block's ``t0_ns``) and applied by the plant during that block; blocks
-    ``0 .. PLC_IO_DELAY_SCANS - 1`` run with the drive off and zero brake torque
-    (:data:`gear_model.actuators.PLC_IO_DELAY_SCANS`).
+    ``start='rest'`` (the bench): the plant
+    (:class:`gear_model.bench_plant.BenchPlant`) starts at rest, flanks
+    touching, and rebuilds its stiffness for the running operating point; the
+    servo drive and the brake run ``operating_points`` as their program
+    (setpoint at each step's start, the brake at ``input_torque * z2/z1``),
+    one PLC scan per block (the drive in speed mode: its speed loop is the
+    plant's), with the PLC input-process-output delay: the commands computed
+    from block ``k`` are published as drive/brake block
+    ``k + PLC_IO_DELAY_SCANS`` (stamped with that block's ``t0_ns``) and
+    applied by the plant during that block; blocks
+    ``0 .. PLC_IO_DELAY_SCANS - 1`` run with the drive off and zero brake
+    torque (:data:`gear_model.actuators.PLC_IO_DELAY_SCANS`).
+
+    ``start='rolling'`` (a recording started on a running bench, by a
+    recorder that takes the DAQ only): the plant is in steady rolling at the
+    first operating point at pinion angle ``initial_pinion_angle_rad`` when
+    the first sample is taken, the encoders are zeroed there (under load), the
+    drive's speed loop follows the speed setpoint ramped at the drive's
+    ``ramp_rate_rpm_per_s`` and the brake torque is ramped at the brake's
+    ``torque_ramp_rate_n_m_per_s`` between steps; no drive/brake blocks are
+    written.
 
     Parameters
     ----------
@@ -125,6 +147,18 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
         DAQ rate [Hz] and samples per block.
     sensor_config : str, optional
         ROS params file for the sensor and actuator models (default config/bench.yaml).
+    sensor_parameters : dict, optional
+        ``{node: {parameter: value}}`` on top of ``sensor_config`` (e.g. another
+        accelerometer path: ``{'accelerometer': {'loa_path_gain': 1.0}}``).
+    start : {'rest', 'rolling'}
+    initial_pinion_angle_rad : float
+        ``start='rolling'``: pinion angle at the first sample [rad].
+    speed_loop_bandwidth_hz : float, optional
+        The drive's speed loop (default: ``drive_speed_loop_bandwidth_hz`` of
+        the gear_pair section, else the kernel's default).
+    record_sensor_parameters : bool
+        Write the sensor nodes' parameters to ``daq/sensor_parameters`` as the
+        sensor nodes publish them (False: a recording without them).
 
     Returns
     -------
@@ -133,35 +167,60 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     ops = [OperatingPoint(float(s), float(t), float(d)) for s, t, d in operating_points]
     if not ops:
         raise ParameterError('operating_points', operating_points, 'at least one (rpm, N m, s) step')
+    if start not in ('rest', 'rolling'):
+        raise ParameterError('start', start, "'rest' (the bench) or 'rolling' (recording a running bench)")
     sensor_config = sensor_config or os.path.join(os.path.dirname(default_config_path()), 'bench.yaml')
-    z1, z2 = model.params.pinion.teeth, model.params.wheel.teeth
     fs = int(sample_rate_hz)
     n = int(block_samples)
     period_ns = 10**9 // fs
-    block_s = n / fs
-    drive = ServoDrive(ServoDriveParameters.from_mapping(_sensor_mapping(sensor_config, 'servo_drive')))
-    brake = MagneticPowderBrake(BrakeParameters.from_mapping(_sensor_mapping(sensor_config, 'brake')))
-    encoders = EncoderModel.from_mapping(_sensor_mapping(sensor_config, 'encoders'))
-    torque = TorqueMeterModel.from_mapping(dict(_sensor_mapping(sensor_config, 'torque_meters'), seed=int(seed)),
-                                           sample_rate_hz=fs)
-    accel = AccelerometerModel.from_mapping(dict(_sensor_mapping(sensor_config, 'accelerometer'),
-                                                 seed=int(seed) + 1), sample_rate_hz=fs)
-    plant_params = _sensor_mapping(sensor_config, 'gear_pair')
-    plant = BenchPlant(model, fs, ops[0].input_torque_nm, ops[0].pinion_speed_rpm, at_rest=True,
+    mappings = {node: _node_mapping(sensor_config, node, sensor_parameters)
+                for node in ('encoders', 'torque_meters', 'accelerometer')}
+    encoders = EncoderModel.from_mapping(mappings['encoders'])
+    torque = TorqueMeterModel.from_mapping(dict(mappings['torque_meters'], seed=int(seed)), sample_rate_hz=fs)
+    accel = AccelerometerModel.from_mapping(dict(mappings['accelerometer'], seed=int(seed) + 1), sample_rate_hz=fs)
+    plant_params = _node_mapping(sensor_config, 'gear_pair', sensor_parameters)
+    if speed_loop_bandwidth_hz is None:
+        speed_loop_bandwidth_hz = plant_params.get('drive_speed_loop_bandwidth_hz', DEFAULT_SPEED_LOOP_BANDWIDTH_HZ)
+    plant = BenchPlant(model, fs, ops[0].input_torque_nm, ops[0].pinion_speed_rpm, at_rest=start == 'rest',
                        window_s=plant_params.get('operating_point_update_s', 0.5),
                        tolerance=plant_params.get('operating_point_tolerance', 0.05),
-                       speed_loop_bandwidth_hz=plant_params.get('drive_speed_loop_bandwidth_hz',
-                                                                DEFAULT_SPEED_LOOP_BANDWIDTH_HZ))
-    streams = {'/bench/daq/encoders': [], '/bench/daq/torque': [], '/bench/daq/accel': [],
-               '/bench/drive/block': [], '/bench/brake/block': []}
+                       speed_loop_bandwidth_hz=speed_loop_bandwidth_hz,
+                       initial_pinion_angle_rad=float(initial_pinion_angle_rad))
+    program = (_program_from_rest if start == 'rest' else _program_rolling)(
+        plant, ops, model, n, fs, sensor_config, sensor_parameters)
+    streams = {'/bench/daq/encoders': [], '/bench/daq/torque': [], '/bench/daq/accel': []}
+    for k, truth, actuator_rows in program:
+        t0_ns = k * n * period_ns
+        for topic, sensor in (('/bench/daq/encoders', encoders), ('/bench/daq/torque', torque),
+                              ('/bench/daq/accel', accel)):
+            streams[topic].append((t0_ns, fs, k, sensor.CHANNELS, sensor.measure(CHANNELS, truth)))
+        for topic, seq_out, channels, row in actuator_rows:
+            streams.setdefault(topic, []).append((seq_out * n * period_ns, fs // n, seq_out, channels, [row]))
+    typestore = get_typestore(Stores.ROS2_KILTED)
+    extra = sensor_parameter_messages(typestore, 0, mappings) if record_sensor_parameters else ()
+    out = write_block_bag(path, streams, storage, extra_messages=extra)
+    if truth_path is not None:
+        with open(truth_path, 'w', encoding='utf-8') as fh:
+            json.dump({'model': model.to_dict(), 'seed': int(seed), 'start': start,
+                       'initial_pinion_angle_rad': float(initial_pinion_angle_rad),
+                       'sensor_parameters': sensor_parameters or {},
+                       'operating_points': [[op.pinion_speed_rpm, op.input_torque_nm, op.duration_s]
+                                            for op in ops]}, fh, indent=2, sort_keys=True, default=list)
+    return out
+
+
+def _program_from_rest(plant, ops, model, n, fs, sensor_config, overrides):
+    """The bench's PLC program from rest: yields ``(seq, plant block, actuator block rows)``."""
+    z1, z2 = model.params.pinion.teeth, model.params.wheel.teeth
+    block_s = n / fs
+    drive = ServoDrive(ServoDriveParameters.from_mapping(_node_mapping(sensor_config, 'servo_drive', overrides)))
+    brake = MagneticPowderBrake(BrakeParameters.from_mapping(_node_mapping(sensor_config, 'brake', overrides)))
     starts = np.cumsum([0.0] + [op.duration_s for op in ops])
-    n_blocks = int(round(starts[-1] / block_s))
     step = -1
     # (speed reference [rad/s] or None = drive off, brake torque [N m]) in flight: the plant
     # applies at block k the commands from block k - delay (drive off before the first)
     in_flight = collections.deque([(None, 0.0)] * PLC_IO_DELAY_SCANS)
-    for k in range(n_blocks):
-        t0_ns = k * n * period_ns
+    for k in range(int(round(starts[-1] / block_s))):
         t_start = k * block_s
         current = int(np.searchsorted(starts, t_start, side='right') - 1)
         if current != step:
@@ -172,25 +231,30 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
         drive.feed_watchdog(t_start)
         reference_rad_s, brake_torque = in_flight.popleft()
         truth = plant.advance(n, 0.0, brake_torque, speed_reference_rad_s=reference_rad_s)
-        for topic, sensor in (('/bench/daq/encoders', encoders), ('/bench/daq/torque', torque),
-                              ('/bench/daq/accel', accel)):
-            streams[topic].append((t0_ns, fs, k, sensor.CHANNELS, sensor.measure(CHANNELS, truth)))
         cmd = drive.scan_plant_block(t_start + block_s, CHANNELS, truth, block_s)
         state = brake.scan(block_s)
         in_flight.append((speed_reference_rad_s(cmd.speed_reference_rpm, cmd.enabled), state.torque_n_m))
         seq_out = k + PLC_IO_DELAY_SCANS
-        t_out = seq_out * n * period_ns
-        streams['/bench/drive/block'].append((t_out, fs // n, seq_out,
-                                              DRIVE_BLOCK_CHANNELS,
-                                              [[cmd.speed_reference_rpm, float(cmd.enabled),
-                                                cmd.motor_speed_rpm]]))
-        streams['/bench/brake/block'].append((t_out, fs // n, seq_out,
-                                              BRAKE_BLOCK_CHANNELS,
-                                              [[state.torque_n_m, state.current_a]]))
-    out = write_block_bag(path, streams, storage)
-    if truth_path is not None:
-        with open(truth_path, 'w', encoding='utf-8') as fh:
-            json.dump({'model': model.to_dict(), 'seed': int(seed),
-                       'operating_points': [[op.pinion_speed_rpm, op.input_torque_nm, op.duration_s]
-                                            for op in ops]}, fh, indent=2, sort_keys=True, default=list)
-    return out
+        yield k, truth, (
+            ('/bench/drive/block', seq_out, DRIVE_BLOCK_CHANNELS,
+             [cmd.speed_reference_rpm, float(cmd.enabled), cmd.motor_speed_rpm]),
+            ('/bench/brake/block', seq_out, BRAKE_BLOCK_CHANNELS, [state.torque_n_m, state.current_a]))
+
+
+def _program_rolling(plant, ops, model, n, fs, sensor_config, overrides):
+    """A running bench: speed and brake torque ramped between the steps, no actuator blocks."""
+    z1, z2 = model.params.pinion.teeth, model.params.wheel.teeth
+    block_s = n / fs
+    speed_ramp = ServoDriveParameters.from_mapping(
+        _node_mapping(sensor_config, 'servo_drive', overrides)).ramp_rate_rpm_per_s * RPM_TO_RAD_S
+    torque_ramp = BrakeParameters.from_mapping(
+        _node_mapping(sensor_config, 'brake', overrides)).torque_ramp_rate_n_m_per_s
+    starts = np.cumsum([0.0] + [op.duration_s for op in ops])
+    speed = ops[0].pinion_speed_rpm * RPM_TO_RAD_S
+    load = ops[0].input_torque_nm * z2 / z1
+    for k in range(int(round(starts[-1] / block_s))):
+        op = ops[int(np.searchsorted(starts, k * block_s, side='right') - 1)]
+        speed += float(np.clip(op.pinion_speed_rpm * RPM_TO_RAD_S - speed, -speed_ramp * block_s,
+                               speed_ramp * block_s))
+        load += float(np.clip(op.input_torque_nm * z2 / z1 - load, -torque_ramp * block_s, torque_ramp * block_s))
+        yield k, plant.advance(n, 0.0, load, speed_reference_rad_s=speed), ()

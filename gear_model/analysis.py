@@ -144,14 +144,15 @@ def smooth_encoder_angle(angle_rad, sample_rate_hz, cutoff_hz, counts_per_rev=EN
         Quantized angle [rad] (counts x 2 pi / counts_per_rev).
     sample_rate_hz, cutoff_hz : float
         [Hz], as :func:`lowpass_zero_phase`.
-    counts_per_rev : int
-        Encoder counts per revolution (x4 quadrature included).
+    counts_per_rev : int or None
+        Encoder counts per revolution (x4 quadrature included); None for an
+        exact (model) angle: low-passed only.
     """
     a = _finite_1d('angle_rad', angle_rad)
     n = np.arange(a.size, dtype=float)
     slope, intercept = _line_fit(n, a)
     trend = slope * n + intercept
-    half_count = np.pi / _positive('counts_per_rev', counts_per_rev)
+    half_count = 0.0 if counts_per_rev is None else np.pi / _positive('counts_per_rev', counts_per_rev)
     return trend + lowpass_zero_phase(a - trend, sample_rate_hz, cutoff_hz) + half_count
 
 
@@ -419,8 +420,8 @@ def shaft_tsa(time_s, pinion_angle_rad, wheel_angle_rad, x, sample_rate_hz, z1, 
         Highest mesh harmonic kept.
     samples_per_tooth : int
         Angle grid points per tooth (per shaft).
-    counts_per_rev : int
-        Encoder counts per revolution.
+    counts_per_rev : int or None
+        Encoder counts per revolution (None: exact angles, e.g. of a model).
 
     Returns
     -------

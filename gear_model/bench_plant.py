@@ -41,14 +41,18 @@ class BenchPlant:
     speed_loop_bandwidth_hz : float
         Bandwidth of the speed loop that follows ``speed_reference_rad_s``
         (the bench's servo drive in speed mode; a predictor's virtual loop).
+    initial_pinion_angle_rad : float
+        theta1 of the steady-rolling start (``at_rest=False``) [rad].
     """
 
     def __init__(self, model, sample_rate_hz, input_torque_nm, pinion_speed_rpm, at_rest, window_s,
-                 tolerance, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ):
+                 tolerance, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
+                 initial_pinion_angle_rad=0.0):
         self.stepper = PlantStepper(model, sample_rate_hz,
                                     input_torque_nm=max(abs(input_torque_nm), MIN_OPERATING_TORQUE_NM),
                                     pinion_speed_rpm=max(abs(pinion_speed_rpm), MIN_OPERATING_SPEED_RPM),
-                                    speed_loop_bandwidth_hz=speed_loop_bandwidth_hz)
+                                    speed_loop_bandwidth_hz=speed_loop_bandwidth_hz,
+                                    initial_pinion_angle_rad=initial_pinion_angle_rad)
         if at_rest:
             rest = static_rolling_state(self.stepper.spec, 0.0, 0.0)
             self.stepper.set_state(dict(zip(STATE_KEYS, rest)))

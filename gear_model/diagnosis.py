@@ -1,227 +1,131 @@
-"""Which physical effect is the model missing? Fit, rank, decide.
+"""Which physical effect is the model missing? Hypotheses fitted with the nuisances, ranked by evidence.
 
-For every effect of the catalogue that the model does not have, and for a
-few global calibration parameters, the diagnosis fits the parameters so
-that the model, replayed with the measured inputs, reproduces the
-measurement's angle-domain signature (per-shaft time-synchronous averages of
-DTE and line-of-action acceleration). It then ranks the hypotheses by how
-much of the residual each explains on the whole bag and decides:
+The last step, relative to a calibrated model (:mod:`gear_model.calibration`;
+an uncalibrated model gets the documented priors and tolerances, and is
+told to calibrate when that is what the bag shows).
 
-* the residual is at the measurement floor -> ``no_missing_effect``;
-* a calibration parameter explains it as well as or better than any
-  effect -> ``calibration_error`` of that parameter;
-* an effect explains it -> ``missing_effect``;
-* nothing explains it -> ``unexplained``.
+1. **Comparison.** The bag against the model through its measurement chain
+   (:class:`gear_model.residual.Comparison`: mesh phase of the encoders'
+   zero and accelerometer gain profiled, floors measured, the model's
+   tolerance from its calibration).
+2. **Null.** The model with its *nuisance* parameters fitted: what changes
+   between two runs of one bench (POM modulus with temperature, mesh damping;
+   :data:`NUISANCE`, priors from the calibration).
+3. **Hypotheses.** Every catalogue effect the model lacks, all its parameters
+   free on their declared search range, fitted jointly with the nuisances (a
+   coarse sweep of all, then least squares for the ``REFINED_HYPOTHESES``
+   best); and ``recalibration``, the model's bench values refitted on their
+   documented priors (the bag says "calibrate", not "effect").
+4. **Evidence.** On the whole bag, ``delta_bic = chi2_null - chi2_H - k ln N``
+   (Schwarz's criterion: each of the hypothesis' ``k`` parameters must
+   remove ``ln N`` ~ 7-8 of chi-square), so profile_error's six parameters
+   earn their keep or lose.
+5. **Verdict.** The best hypothesis with ``delta_bic >= EVIDENCE_THRESHOLD``
+   that lowers neither compare's DTE nor its acceleration error is the
+   ``missing_effect`` (or ``calibration_error`` for ``recalibration``);
+   without one, ``no_missing_effect`` when every order family is at its
+   floor, else ``unexplained`` with where the residual lies.
 
-The diagnosis sees only what a real bench records (`gear_model.compare.
-Measurement`); see ``docs/diagnosis.md`` for the method and the JSON keys.
+The diagnosis sees only what a real bench records (a Measurement).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from gear_model import analysis
-from gear_model import compare as cmp
 from gear_model import effects
+from gear_model.calibration import FAMILY_Z_LIMIT, NUISANCE, PARAMETERS, apply_values, free_parameters, settings_of
+from gear_model.fitting import CachedResidual, FreeParameter, refine, sweep
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError
+from gear_model.residual import Comparison, family_chi2
 
-__all__ = [
-    'FreeParameter', 'Hypothesis', 'Fit', 'Candidate', 'ConditionFloor', 'Diagnosis',
-    'CachedResidual', 'sweep_hypothesis', 'refine_hypothesis', 'fit_hypothesis',
-    'effect_hypotheses', 'calibration_hypotheses', 'diagnose',
-    'AT_FLOOR_RATIO', 'MIN_EXPLAINED_FRACTION', 'CALIBRATION_MARGIN', 'REPLAY_TOLERANCE',
-    'FIT_WHEEL_REVOLUTIONS',
-]
+__all__ = ['Hypothesis', 'Candidate', 'Diagnosis', 'diagnose', 'effect_hypotheses', 'recalibration_hypothesis',
+           'EVIDENCE_THRESHOLD', 'REFINED_HYPOTHESES', 'NUISANCE', 'FIT_WHEEL_REVOLUTIONS']
 
-# The residual counts as "at the floor" when its whitened RMS is below this
-# multiple of the floor (1.0 = at the floor; plant = model bags give 0.7-0.8).
-AT_FLOOR_RATIO = 1.5
-# A hypothesis counts as an explanation only if it removes at least this
-# fraction of the whitened residual energy above the floor (with two missing
-# effects the first one found explains only its share).
-MIN_EXPLAINED_FRACTION = 0.25
-# A calibration parameter wins when it explains at least the best effect's
-# fraction minus this margin ("as well as or better").
-CALIBRATION_MARGIN = 0.02
-# Replay fidelity: the model replayed with the measured inputs reproduces a
-# plant without hidden effects to about 2-3 % of the measured synchronous RMS
-# (servo drive and brake vs the replay's virtual speed loop; measured on
-# plant = model bags, docs/diagnosis.md). Differences below this are not
-# attributed to a missing effect.
-REPLAY_TOLERANCE = 0.03
-# Hypotheses refined by least squares after the coarse sweep of all of them
-# (the best by swept cost); the others keep their swept values.
+#: delta BIC a hypothesis needs to be a verdict ("very strong" on Kass & Raftery's scale).
+EVIDENCE_THRESHOLD = 10.0
+#: Hypotheses refined by least squares after the coarse sweep (the best by swept cost).
 REFINED_HYPOTHESES = 3
-# Finite-difference step of the refinement in normalised coordinates (share of
-# the search range): large enough to step over the replay's encoder
-# quantization, which makes the residual piecewise constant at small scales.
-DIFF_STEP = 0.02
-# Least-squares iterations of a refinement of up to 2 parameters, half that
-# for more (each costs 1 + n_parameters replays).
-REFINE_ITERATIONS = 10
-# Least wheel revolutions per condition used for the parameter fits (raised
-# to the nearest count that is close to whole pinion revolutions: 4 for 21/37).
-FIT_WHEEL_REVOLUTIONS = 3
-
-
-@dataclass(frozen=True)
-class FreeParameter:
-    """One parameter a hypothesis fits.
-
-    Attributes
-    ----------
-    name : str
-        Parameter name with its unit suffix (``eccentricity_m``).
-    unit : str
-        Unit, e.g. ``'m'``, ``'rad'``, ``'-'``.
-    lower, upper : float
-        Search range (physical units).
-    kind : str
-        ``'continuous'``, ``'phase'`` (periodic, 2 pi) or ``'integer'``.
-    log_scale : bool
-        Search the range on a logarithmic axis (ranges spanning decades).
-    guesses : tuple
-        Values to sweep instead of the default grid (e.g. the wheel teeth
-        where the residual peaks).
-    """
-
-    name: str
-    unit: str
-    lower: float
-    upper: float
-    kind: str = 'continuous'
-    log_scale: bool = False
-    guesses: tuple = ()
-
-    def grid(self):
-        """Starting values for the coarse sweep, physical units."""
-        if self.guesses:
-            return np.asarray(self.guesses, dtype=float)
-        if self.kind == 'integer':
-            values = np.arange(math.ceil(self.lower), math.floor(self.upper) + 1)
-            if values.size > 64:
-                values = np.unique(np.linspace(values[0], values[-1], 64).round())
-            return values.astype(float)
-        if self.kind == 'phase':
-            return np.linspace(self.lower, self.lower + 2 * np.pi, 6, endpoint=False)
-        fractions = np.array([0.1, 0.3, 0.5, 0.7, 0.9])
-        if self.log_scale:
-            return self.lower * (self.upper / self.lower) ** fractions
-        return self.lower + (self.upper - self.lower) * fractions
-
-    def to_unit(self, value):
-        """Physical value -> normalised fit coordinate (0..1 over the range)."""
-        if self.log_scale:
-            return math.log(value / self.lower) / math.log(self.upper / self.lower)
-        return (value - self.lower) / (self.upper - self.lower)
-
-    def from_unit(self, u):
-        """Normalised fit coordinate -> physical value."""
-        if self.log_scale:
-            return self.lower * (self.upper / self.lower) ** u
-        return self.lower + u * (self.upper - self.lower)
+#: Bench values a recalibration refits (the identifiable ones of gear_model.calibration).
+RECALIBRATED = ('pom_modulus_scale', 'gear_pair.wheel.shaft_radius_m', 'gear_pair.pinion.moment_of_inertia_kg_m2',
+                'gear_pair.wheel.moment_of_inertia_kg_m2', 'gear_pair.damping_ratio')
+#: Wheel revolutions per condition used by the fits (ranking and errors use the whole bag).
+FIT_WHEEL_REVOLUTIONS = 6
+#: Least-squares evaluations of a hypothesis' refinement on the fit windows.
+REFINE_EVALUATIONS = 8
+#: A candidate "raises" compare's DTE or acceleration error when it grows by more than this share
+#: plus ``FLOOR_SLACK`` x the error's floor (a change within half the noise floor is not measurable).
+ERROR_SLACK = 0.01
+FLOOR_SLACK = 0.5
 
 
 @dataclass(frozen=True)
 class Hypothesis:
-    """A candidate explanation: an effect to add or a parameter to re-set.
+    """A candidate explanation: an effect to add, or the bench values to refit.
 
     Attributes
     ----------
     kind : str
         ``'effect'`` or ``'calibration'``.
     name : str
-        Effect name, or calibration parameter name (``damping_ratio``).
+        Effect name, or ``'recalibration'``.
     free : tuple of FreeParameter
-        Parameters fitted.
+        Its own parameters (the nuisances are added by the diagnosis).
     build : callable
-        ``build(base_model, {name: value}) -> GearPairModel``.
-    baseline : dict
-        Calibration only: the model's current value of each free parameter.
+        ``build(model, values) -> model`` with the hypothesis' values applied.
     signature : str
-        The measurement signature the hypothesis predicts, in words.
+        The measurement signature it predicts, in words.
+    load_scaling : str or None
+        How its signature scales with load (effects only).
     """
 
     kind: str
     name: str
     free: tuple
     build: object
-    baseline: dict = field(default_factory=dict)
     signature: str = ''
-
-
-@dataclass(frozen=True)
-class Fit:
-    """Result of fitting one hypothesis on the fit windows."""
-
-    values: dict
-    uncertainty: dict
-    cost: float
-    n_evaluations: int
+    load_scaling: str = None
 
 
 @dataclass(frozen=True)
 class Candidate:
-    """A fitted hypothesis, evaluated on the whole bag.
-
-    ``error_before``/``error_after`` hold ``dte_rms_m`` and ``accel_rms_m_s2``
-    (RMS over the conditions of the compare residuals), ``explained_fraction``
-    the share of the whitened residual energy above the floor it removes on
-    the whole bag. A hypothesis that was only swept (not refined) has
-    ``error_after`` None and its ``explained_fraction`` from the fit windows.
-    """
+    """A fitted hypothesis on the whole bag (JSON keys of docs/diagnosis.md)."""
 
     kind: str
     name: str
     parameters: dict
     uncertainty: dict
+    nuisance: dict
     error_before: dict
     error_after: dict
     explained_fraction: float
+    delta_bic: float
+    n_parameters: int
     evidence: str
+    eligible: bool
     n_replays: int = 0
     model: object = None
+
+    @property
+    def refined(self):
+        return self.error_after is not None
 
     def to_json(self):
         """JSON-ready dict (keys of docs/diagnosis.md)."""
         return {
             'kind': self.kind, 'effect': self.name,
-            'parameters': _json_floats(self.parameters),
-            'uncertainty': _json_floats(self.uncertainty),
+            'parameters': _json_floats(self.parameters), 'uncertainty': _json_floats(self.uncertainty),
+            'nuisance': _json_floats(self.nuisance),
             'error_before': _json_floats(self.error_before),
             'error_after': None if self.error_after is None else _json_floats(self.error_after),
-            'refined': self.error_after is not None,
-            'explained_fraction': round(float(self.explained_fraction), 4),
-            'evidence': self.evidence,
-            'n_replays': self.n_replays,
+            'refined': self.refined, 'explained_fraction': round(float(self.explained_fraction), 4),
+            'delta_bic': round(float(self.delta_bic), 2), 'n_parameters': self.n_parameters,
+            'eligible': self.eligible, 'evidence': self.evidence, 'n_replays': self.n_replays,
         }
-
-
-@dataclass(frozen=True)
-class ConditionFloor:
-    """Measurement floor and residual of one operating condition."""
-
-    pinion_speed_rpm: float
-    input_torque_nm: float
-    n_pinion_revolutions: int
-    n_wheel_revolutions: int
-    dte_rms_error_m: float
-    dte_floor_quantization_m: float
-    dte_floor_empirical_m: float
-    dte_floor_replay_m: float
-    dte_floor_m: float
-    accel_rms_error_m_s2: float
-    accel_floor_empirical_m_s2: float
-    accel_floor_m_s2: float
-
-    def to_json(self):
-        """JSON-ready dict (keys of docs/diagnosis.md)."""
-        return _json_floats({k: getattr(self, k) for k in self.__dataclass_fields__})
 
 
 @dataclass(frozen=True)
@@ -232,9 +136,12 @@ class Diagnosis:
     candidates: tuple
     verdict: dict
     residual_to_floor_ratio: float
+    families: tuple
     words: str
     warnings: tuple = ()
     n_simulations: int = 0
+    mesh_phase_rad: float = 0.0
+    settings: dict = None
 
     @property
     def best(self):
@@ -244,19 +151,17 @@ class Diagnosis:
     def to_json(self):
         """JSON-ready dict (keys of docs/diagnosis.md)."""
         return {
-            'conditions': [c.to_json() for c in self.conditions],
+            'conditions': list(self.conditions),
             'residual_to_floor_ratio': round(float(self.residual_to_floor_ratio), 4),
-            'candidates': [dict(rank=i + 1, **c.to_json())
-                           for i, c in enumerate(self.candidates)],
-            'verdict': self.verdict,
-            'words': self.words,
-            'warnings': list(self.warnings),
+            'families_above_floor': [f for f in self.families if f['z_score'] > FAMILY_Z_LIMIT],
+            'candidates': [dict(rank=i + 1, **c.to_json()) for i, c in enumerate(self.candidates)],
+            'verdict': self.verdict, 'words': self.words, 'warnings': list(self.warnings),
+            'mesh_phase_rad': self.mesh_phase_rad, 'settings': self.settings,
             'n_simulations': self.n_simulations,
         }
 
 
 def _json_floats(d):
-    """Round-trip floats of a flat dict to plain Python numbers (None kept)."""
     out = {}
     for key, value in d.items():
         if value is None or isinstance(value, str):
@@ -269,416 +174,12 @@ def _json_floats(d):
 
 
 # --------------------------------------------------------------------------
-# Hypotheses: catalogue effects the model lacks, and calibration parameters
+# Hypotheses
 # --------------------------------------------------------------------------
-
-# name -> (dotted override keys scaled together, relative search range [-],
-#          what a mis-set value does to the measurement)
-CALIBRATIONS = {
-    'damping_ratio': (('gear_pair.damping_ratio',), (0.4, 2.5),
-                      'mesh damping: scales the resonant acceleration near the mesh '
-                      'natural frequency, hardly changes the DTE'),
-    'pom_modulus_scale': (('materials.pom.modulus_at_0c_pa',
-                                'materials.pom.modulus_slope_pa_per_k'), (0.5, 1.6),
-                          'POM modulus E(T): scales the static deflection and the mesh-order '
-                          'DTE fluctuation ~1/E, grows with load'),
-}
-
-
-# Scale factors swept before the refinement of a calibration parameter (1.0,
-# the model's own value, is the baseline itself).
-CALIBRATION_GUESSES = (0.75, 1.3)
-
-
-def calibration_hypotheses(model):
-    """Hypotheses that a global model parameter is mis-set.
-
-    Each scales the model's current value(s) by one fitted factor
-    ``scale[-]``; the candidate reports the factor and the fitted absolute
-    value of every override key.
-    """
-    hypotheses = []
-    for name, (keys, (lo, hi), words) in CALIBRATIONS.items():
-        current = {key: _parameter_value(model, key) for key in keys}
-        free = (FreeParameter(name='scale[-]', unit='-', lower=lo, upper=hi, log_scale=True,
-                              guesses=CALIBRATION_GUESSES),)
-
-        def build(base, values, keys=keys, current=current):
-            return base.with_overrides({k: float(current[k] * values['scale[-]']) for k in keys})
-
-        hypotheses.append(Hypothesis(kind='calibration', name=name, free=free, build=build,
-                                     baseline={'scale[-]': 1.0, **current}, signature=words))
-    return hypotheses
-
-
-def _parameter_value(model, dotted_key):
-    """Current value of a dotted YAML path in the model's gear-pair parameters."""
-    node = model.params.to_dict()
-    for part in dotted_key.split('.'):
-        node = node[part]
-    return float(node)
-
-
-# --------------------------------------------------------------------------
-# Fitting: coarse sweep, then bounded least squares on the fit windows
-# --------------------------------------------------------------------------
-
-def _independent_variance(cost, n, k):
-    """Residual variance of n independent residuals after fitting k parameters."""
-    return cost / max(n - k, 1)
-
-
-class CachedResidual:
-    """A hypothesis' residual function with memory: ``{name: value} -> (cost, r)``.
-
-    Counts the model replays (``n_evaluations``); the same values are never
-    replayed twice.
-    """
-
-    def __init__(self, residual_of_values, free):
-        self.residual_of_values = residual_of_values
-        self.free = tuple(free)
-        self.n_evaluations = 0
-        self._cache = {}
-
-    def __call__(self, values):
-        key = tuple(round(float(values[p.name]), 12) for p in self.free)
-        if key not in self._cache:
-            r = self.residual_of_values(values)
-            self.n_evaluations += 1
-            self._cache[key] = (float(r @ r), r)
-        return self._cache[key]
-
-
-def sweep_hypothesis(residual, start=None):
-    """Coarse coordinate sweep of a hypothesis' parameters.
-
-    Each integer parameter over its values (or guesses), then each phase
-    over 6 values, then each continuous parameter over 5 levels; the best
-    value of each is kept before the next is swept.
-
-    Parameters
-    ----------
-    residual : CachedResidual
-    start : dict, optional
-        Starting values; default: the middle of each range, phase at its lower end.
-
-    Returns
-    -------
-    dict
-        The best values found.
-    """
-    values = dict(start or {})
-    for p in residual.free:
-        values.setdefault(p.name, p.lower if p.kind == 'phase' else p.from_unit(0.5))
-        if p.kind == 'integer':
-            values[p.name] = int(round(values[p.name]))
-    for kind in ('integer', 'phase', 'continuous'):
-        for p in (q for q in residual.free if q.kind == kind):
-            trials = []
-            for g in p.grid():
-                trial = dict(values)
-                trial[p.name] = int(g) if kind == 'integer' else float(g)
-                trials.append((residual(trial)[0], trial))
-            values = min(trials, key=lambda t: t[0])[1]
-    return values
-
-
-def refine_hypothesis(residual, values, variance_scale=None):
-    """Bounded least squares from the swept values, with uncertainties.
-
-    ``scipy.optimize.least_squares`` (trust region reflective) on the
-    continuous and phase parameters in normalised coordinates (integers stay
-    fixed); uncertainty from the Gauss-Newton covariance ``s^2 (J^T J)^-1``.
-
-    Parameters
-    ----------
-    residual : CachedResidual
-    values : dict
-        Starting values (e.g. from :func:`sweep_hypothesis`).
-    variance_scale : callable, optional
-        ``variance_scale(cost, n, k) -> s^2``; default ``cost / (n - k)``
-        (independent residuals).
-
-    Returns
-    -------
-    Fit
-    """
-    values = dict(values)
-    smooth = [p for p in residual.free if p.kind != 'integer']
-    uncertainty = {p.name: None for p in residual.free}
-    if not smooth:
-        return Fit(values, uncertainty, residual(values)[0], residual.n_evaluations)
-
-    def to_values(u):
-        vals = dict(values)
-        for p, ui in zip(smooth, u):
-            vals[p.name] = (p.lower + (ui - 1.0) * 2 * np.pi if p.kind == 'phase'
-                            else p.from_unit(ui))
-        return vals
-
-    # a phase's coordinate is 1 + turns from its lower end: never 0, where the
-    # relative finite-difference step of least_squares would vanish
-    u0 = np.array([1.0 + (values[p.name] - p.lower) / (2 * np.pi) if p.kind == 'phase'
-                   else float(np.clip(p.to_unit(values[p.name]), 0.0, 1.0)) for p in smooth])
-    lower = np.array([-np.inf if p.kind == 'phase' else 0.0 for p in smooth])
-    upper = np.array([np.inf if p.kind == 'phase' else 1.0 for p in smooth])
-    sol = least_squares(lambda u: residual(to_values(u))[1], u0, bounds=(lower, upper),
-                        diff_step=DIFF_STEP, x_scale=1.0, ftol=1e-3, xtol=1e-3,
-                        max_nfev=REFINE_ITERATIONS,
-                        method='trf')
-    values = to_values(sol.x)
-    for p in smooth:
-        if p.kind == 'phase':
-            values[p.name] = p.lower + float(np.mod(values[p.name] - p.lower, 2 * np.pi))
-    r = sol.fun
-    k = len(smooth)
-    s2 = (variance_scale or _independent_variance)(float(r @ r), r.size, k)
-    try:
-        cov_u = np.linalg.inv(sol.jac.T @ sol.jac) * s2
-    except np.linalg.LinAlgError:
-        cov_u = np.full((k, k), np.inf)
-    for i, p in enumerate(smooth):
-        sd_u = math.sqrt(max(cov_u[i, i], 0.0))
-        if p.kind == 'phase':
-            uncertainty[p.name] = sd_u * 2 * np.pi
-        elif p.log_scale:
-            uncertainty[p.name] = values[p.name] * sd_u * math.log(p.upper / p.lower)
-        else:
-            uncertainty[p.name] = sd_u * (p.upper - p.lower)
-    return Fit(values, uncertainty, float(r @ r), residual.n_evaluations)
-
-
-def fit_hypothesis(residual_of_values, free, start=None, variance_scale=None):
-    """Sweep then refine one hypothesis (:func:`sweep_hypothesis`, :func:`refine_hypothesis`).
-
-    Parameters
-    ----------
-    residual_of_values : callable
-        ``{name: value} -> residual vector`` (whitened: one model replay each).
-    free : sequence of FreeParameter
-    start : dict, optional
-    variance_scale : callable, optional
-
-    Returns
-    -------
-    Fit
-        Values, 1-sigma uncertainties (None for integers), the final cost
-        ``sum(r**2)`` and the number of residual evaluations.
-    """
-    residual = CachedResidual(residual_of_values, free)
-    return refine_hypothesis(residual, sweep_hypothesis(residual, start), variance_scale)
-
-
-# --------------------------------------------------------------------------
-# Angle-domain residual of a model against the measurement
-# --------------------------------------------------------------------------
-
-# (signal, shaft) blocks of the residual, each whitened by its own floor.
-_BLOCKS = (('dte', 'pinion'), ('dte', 'wheel'), ('accel', 'pinion'), ('accel', 'wheel'))
-# mesh harmonics kept by the angle-domain low-pass of gear_model.analysis.shaft_tsa
-_BAND_MESH_HARMONICS = 4
-_SHAFTS = ('pinion', 'wheel')
-
-
-@dataclass(frozen=True)
-class _Condition:
-    """One operating condition: its segment, fit window and floors."""
-
-    segment: object            # compare.Segment, whole condition
-    window: object             # compare.Segment, fit window: union of the shaft windows
-    shaft_windows: dict        # shaft -> compare.Segment of whole revolutions of that shaft
-    measured_full: object      # compare.Signature on the segment
-    measured_window: dict      # shaft -> compare.Signature on that shaft's window
-    empirical_floor: dict      # block -> residual noise per TSA bin from the half split
-    quantization_floor_m: dict # shaft -> DTE residual floor of white quantization (reported) [m]
-    fidelity_floor: dict       # block -> replay fidelity REPLAY_TOLERANCE x measured RMS
-    floor: dict                # block -> noise and fidelity in quadrature [m or m/s^2]
-    window_floor: dict         # block -> the same on the fit window
-
-
-def _tsa_mean(signature, signal, shaft):
-    """TSA values of one (signal, shaft) block of a compare.Signature, its mean removed.
-
-    The mean DTE is relative to the encoders' zero, where every geometric
-    error (runout, profile) adds its value at theta = 0: an effect the model
-    lacks shifts it, so the fits use the fluctuation only (as compare's RMS
-    errors do).
-    """
-    x = np.asarray(getattr(getattr(signature, signal), shaft).mean, dtype=float)
-    return x - x.mean()
-
-
-def _effective_samples(z):
-    """Independent values in one shaft TSA without its mean: cos and sin of orders 1..4 z."""
-    return 2 * _BAND_MESH_HARMONICS * z
-
-
-def _whitened(measured, modelled, floor, teeth):
-    """Residual vector, each block scaled so that at the floor it sums to its n_eff.
-
-    ``measured``/``modelled``: a compare.Signature, or ``{shaft: Signature}``
-    when each shaft's TSAs come from their own window.
-
-    A block of ``n`` correlated bins with ``n_eff`` independent values is
-    divided by ``floor * sqrt(n / n_eff)``: ``sum(r**2)`` is then a chi-square
-    with ``sum(n_eff)`` degrees of freedom when model and measurement agree.
-    """
-    parts = []
-    for block in _BLOCKS:
-        shaft = block[1]
-        r = _tsa_mean(_of_shaft(measured, shaft), *block) - _tsa_mean(_of_shaft(modelled, shaft), *block)
-        n_eff = _effective_samples(teeth[shaft])
-        parts.append(r / (floor[block] * math.sqrt(r.size / n_eff)))
-    return np.concatenate(parts)
-
-
-def _of_shaft(signature, shaft):
-    """The Signature whose ``shaft`` TSAs count: a Signature, or {shaft: Signature}."""
-    return signature[shaft] if isinstance(signature, dict) else signature
-
-
-def _half_split_floor(measurement, segment, geometry, measured_full):
-    """Empirical residual floor per TSA bin from two disjoint halves of a segment.
-
-    The halves are ``n`` wheel revolutions each, ``n`` the count closest to
-    whole pinion revolutions (so neither half keeps a different share of
-    the other shaft's orders). Their TSAs share the synchronous content, so
-    the RMS of their difference / sqrt(2) is the noise of an ``n``-revolution
-    TSA, scaled to the segment's revolutions as 1/sqrt(revolutions). The DTE
-    residual has sqrt(2) times that (the replay's encoders quantize too); the
-    replay's accelerometer is noise-free, so the acceleration residual has
-    the measured noise only.
-    """
-    z1, z2 = geometry.z1, geometry.z2
-    wheel_hz = segment.pinion_speed_rpm / 60.0 * z1 / z2
-    half_revs = int((segment.stop_s - segment.start_s) * wheel_hz / 2.0 - 1.0)
-    if half_revs < 2:
-        return _asynchronous_floor(measured_full)
-    n = aligned_wheel_revolutions(2, z1, z2, span=half_revs - 1)
-    length_s = (n + 1.0) / wheel_hz
-    halves = [replace(segment, start_s=segment.start_s + k * length_s,
-                      stop_s=segment.start_s + (k + 1) * length_s) for k in range(2)]
-    a, b = (_measured_signature(measurement, measurement.segment_slice(h), geometry)
-            for h in halves)
-    floor = {}
-    for block in _BLOCKS:
-        d = _tsa_mean(a, *block) - _tsa_mean(b, *block)
-        shaft = block[1]
-        scale = math.sqrt(min(_revolutions(a, shaft), _revolutions(b, shaft))
-                          / _revolutions(measured_full, shaft))
-        both = math.sqrt(2.0) if block[0] == 'dte' else 1.0
-        floor[block] = both * scale * float(np.sqrt(np.mean(d ** 2))) / math.sqrt(2.0)
-    return floor
-
-
-def _asynchronous_floor(measured_full):
-    """Noise floor per TSA bin from the asynchronous RMS (segments too short to split).
-
-    Each TSA's noise is its asynchronous RMS / sqrt(revolutions) (both
-    shafts' synchronous parts removed by gear_model.analysis); DTE residual
-    x sqrt(2) as in :func:`_half_split_floor`.
-    """
-    floor = {}
-    for signal, shaft in _BLOCKS:
-        tsa = getattr(getattr(measured_full, signal), shaft)
-        both = math.sqrt(2.0) if signal == 'dte' else 1.0
-        floor[signal, shaft] = both * tsa.asynchronous_rms / math.sqrt(tsa.n_revolutions)
-    return floor
-
-
-def _measured_signature(measurement, sl, geometry):
-    """compare.Signature of the measured signals in a sample slice."""
-    m = measurement
-    return cmp.signature(m.time_s[sl], m.pinion_angle_rad[sl], m.wheel_angle_rad[sl],
-                         m.accel_loa_m_s2[sl], m.sample_rate_hz, geometry, m.counts_per_rev)
-
-
-def _revolutions(signature, shaft):
-    return int(getattr(signature.dte, shaft).n_revolutions)
-
-
-def aligned_wheel_revolutions(minimum, z1, z2, span=4):
-    """Wheel revolutions (``minimum`` .. ``minimum + span - 1``) closest to whole pinion revolutions.
-
-    A TSA over a window that is not a whole number of revolutions of the
-    *other* shaft keeps part of that shaft's orders (e.g. 39 % of pinion
-    order 1 in the wheel TSA of 3 wheel revolutions of the 21/37 pair, 5 %
-    with 4 = 7.05 pinion revolutions); the fit window uses the count with
-    the smallest mismatch ``|n z2/z1 - round(n z2/z1)|``.
-    """
-    counts = range(int(minimum), int(minimum) + span)
-    return min(counts, key=lambda n: abs(n * z2 / z1 - round(n * z2 / z1)))
-
-
-def _window_of(segment, wheel_revolutions, z1, z2):
-    """The first ``wheel_revolutions`` of a segment, as a Segment (or the segment)."""
-    wheel_hz = segment.pinion_speed_rpm / 60.0 * z1 / z2
-    duration_s = (wheel_revolutions + 0.5) / wheel_hz
-    if duration_s >= segment.stop_s - segment.start_s:
-        return segment
-    return replace(segment, stop_s=segment.start_s + duration_s)
-
-
-def _condition(measurement, segment, geometry, fit_wheel_revolutions, quantization_floor_m):
-    """Measured signatures and floors of one condition.
-
-    The floor of each block is the measurement noise (half split) and the
-    replay fidelity (``REPLAY_TOLERANCE`` x the block's measured synchronous
-    RMS) in quadrature; on the fit window the noise part grows as
-    ``1/sqrt(revolutions)``, the fidelity part does not.
-    """
-    sl = measurement.segment_slice(segment)
-    measured_full = _measured_signature(measurement, sl, geometry)
-    noise = _half_split_floor(measurement, segment, geometry, measured_full)
-    quantization = {s: quantization_floor_m(measured_full, s) for s in _SHAFTS}
-    z1, z2 = geometry.z1, geometry.z2
-    n_wheel = aligned_wheel_revolutions(fit_wheel_revolutions, z1, z2)
-    revolutions = {'wheel': n_wheel, 'pinion': int(round(n_wheel * z2 / z1))}
-    shaft_windows = {shaft: _aligned_window(measurement, segment, shaft, n, geometry)
-                     for shaft, n in revolutions.items()}
-    if None in shaft_windows.values():
-        window = _window_of(segment, n_wheel, z1, z2)
-        shaft_windows = {shaft: window for shaft in _SHAFTS}
-    window = replace(segment, start_s=min(w.start_s for w in shaft_windows.values()),
-                     stop_s=max(w.stop_s for w in shaft_windows.values()))
-    measured_window = {shaft: _measured_signature(measurement, measurement.segment_slice(w), geometry)
-                       for shaft, w in shaft_windows.items()}
-    fidelity = {block: REPLAY_TOLERANCE * float(np.std(_tsa_mean(measured_full, *block)))
-                for block in _BLOCKS}
-    floor = {block: math.hypot(noise[block], fidelity[block]) for block in _BLOCKS}
-    window_floor = {block: math.hypot(noise[block] * math.sqrt(
-        _revolutions(measured_full, block[1])
-        / max(_revolutions(measured_window[block[1]], block[1]), 1)), fidelity[block])
-        for block in _BLOCKS}
-    return _Condition(segment, window, shaft_windows, measured_full, measured_window, noise,
-                      quantization, fidelity, floor, window_floor)
-
-
-def _aligned_window(measurement, segment, shaft, revolutions, geometry):
-    """``revolutions`` whole revolutions of one shaft from a 2 pi boundary, as a Segment.
-
-    Padded by the analysis band's filter edge (dropped by shaft_tsa), so that
-    the shaft's TSA averages exactly those revolutions; None if the segment
-    is too short.
-    """
-    sl = measurement.segment_slice(segment)
-    t = measurement.time_s[sl]
-    angle = (measurement.pinion_angle_rad if shaft == 'pinion' else measurement.wheel_angle_rad)[sl]
-    cutoff_hz = min((_BAND_MESH_HARMONICS + 0.5) * geometry.z1 * segment.pinion_speed_rpm / 60.0,
-                    0.4 * measurement.sample_rate_hz)
-    margin_s = 6.0 / cutoff_hz
-    start = np.searchsorted(t, t[0] + margin_s)
-    first = math.ceil(angle[start] / (2 * np.pi))
-    t_start, t_stop = np.interp(2 * np.pi * np.array([first, first + revolutions]), angle, t)
-    if t_stop + margin_s >= t[-1]:
-        return None
-    return replace(segment, start_s=float(t_start - margin_s), stop_s=float(t_stop + margin_s))
-
 
 def _search_range(name, decl, geometry):
-    """(low, high) searched for one effect parameter: its declared realistic ``search``
-    range, else its valid range (a wheel tooth index: 0..z2-1)."""
+    """(low, high) searched for one effect parameter: its declared ``search`` range, else
+    its valid range (a wheel tooth index: 0..z2-1)."""
     if decl.integer and 'wheel_tooth' in name:
         return 0, geometry.z2 - 1
     return decl.search or (decl.low, decl.high)
@@ -686,15 +187,13 @@ def _search_range(name, decl, geometry):
 
 def _vector_length(effect_cls):
     """Elements fitted for a list parameter: one per mesh order of the signature."""
-    orders = [o for o in effect_cls.signature_orders if o[0] == 'mesh_order']
-    return max(len(orders), 1)
+    return max(len([o for o in effect_cls.signature_orders if o[0] == 'mesh_order']), 1)
 
 
 def _free_parameters(effect_cls, geometry):
     """FreeParameter of every parameter of an effect class, on its search range.
 
-    A list parameter (``max_length > 0``) becomes one scalar per element,
-    named ``<name>[<i>]``.
+    A list parameter (``max_length > 0``) becomes one scalar per element, ``<name>[<i>]``.
     """
     free = []
     for name, decl in effect_cls.parameters.items():
@@ -708,11 +207,10 @@ def _free_parameters(effect_cls, geometry):
         else:
             kind = 'continuous'
         log_scale = kind == 'continuous' and lo > 0 and hi / lo > 20
-        names = ([f'{name}[{i}]' for i in range(_vector_length(effect_cls))]
-                 if decl.max_length else [name])
+        names = [f'{name}[{i}]' for i in range(_vector_length(effect_cls))] if decl.max_length else [name]
         for n in names:
-            free.append(FreeParameter(name=n, unit=decl.unit, lower=float(lo), upper=float(hi),
-                                      kind=kind, log_scale=log_scale))
+            free.append(FreeParameter(name=n, unit=decl.unit, lower=float(lo), upper=float(hi), kind=kind,
+                                      log_scale=log_scale))
     return tuple(free)
 
 
@@ -731,12 +229,11 @@ def _effect_arguments(values):
 
 
 def _refit_parameters(model, geometry):
-    """Free parameters of the effects already added to the model (not the paper's).
+    """Free parameters of the effects already added beyond the paper's, named ``<effect>.<parameter>``.
 
-    Named ``<effect>.<parameter>``, starting (and swept) at the model's value
-    only: a later round re-fits them jointly with the new candidate, so an
-    effect fitted while another one was still missing is corrected.
-    Integer parameters (a tooth index) stay fixed.
+    Swept at the model's value only: a later round re-fits them jointly with
+    the new candidate, so an effect fitted while another was still missing is
+    corrected. Integer parameters (a tooth index) stay fixed.
     """
     free = []
     for eff in model.effects:
@@ -750,15 +247,15 @@ def _refit_parameters(model, geometry):
             value = current[base]
             if index:
                 i = int(index[:-1])
-                if not isinstance(value, tuple) or i >= len(value):
+                if not isinstance(value, (list, tuple)) or i >= len(value):
                     continue
                 value = value[i]
             free.append(replace(p, name='%s.%s' % (eff.name, p.name), guesses=(float(value),)))
     return tuple(free)
 
 
-def _split_by_effect(name, values):
-    """Fitted values -> {effect: keyword arguments}: plain names belong to ``name``."""
+def _split_by_effect(values):
+    """Fitted values -> (own values, {other effect: values}) (``effect.parameter`` keys are others')."""
     own, others = {}, {}
     for key, value in values.items():
         effect, dot, param = key.partition('.')
@@ -770,11 +267,7 @@ def _split_by_effect(name, values):
 
 
 def effect_hypotheses(model):
-    """One hypothesis per catalogue effect that ``model`` does not have.
-
-    Effects the model already has beyond the paper's are re-fitted jointly
-    with each candidate (:func:`_refit_parameters`).
-    """
+    """One hypothesis per catalogue effect that ``model`` does not have (module docstring)."""
     geometry = GearGeometry.from_parameters(model.params)
     refit = _refit_parameters(model, geometry)
     hypotheses = []
@@ -786,150 +279,114 @@ def effect_hypotheses(model):
             continue
 
         def build(base, values, name=name):
-            own, others = _split_by_effect(name, values)
+            own, others = _split_by_effect(values)
             for other, params in others.items():
                 merged = dict(base.effect(other).params)
                 merged.update(_effect_arguments(params))
                 base = base.with_effect(other, **merged)
             return base.with_effect(name, **_effect_arguments(own))
 
-        hypotheses.append(Hypothesis(kind='effect', name=name, free=free + refit, build=build,
-                                     signature=cls.signature))
+        hypotheses.append(Hypothesis('effect', name, free + refit, build, cls.signature, cls.load_scaling))
     return hypotheses
+
+
+def recalibration_hypothesis(model, chain):
+    """The bench values refitted on their documented priors (verdict ``calibration_error``)."""
+    params = [p for p in PARAMETERS if p.key in RECALIBRATED and p.key not in NUISANCE]
+    free = free_parameters(model, chain, params)
+
+    def build(base, values):
+        return apply_values(base, chain, values, reference=model)[0]
+
+    return Hypothesis('calibration', 'recalibration', free, build,
+                      'the bench values (gear-body stiffness, inertias) differ from the calibrated ones: '
+                      'the mesh harmonics change in amplitude and shape at every load')
 
 
 # --------------------------------------------------------------------------
 # The diagnosis
 # --------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class _Evaluation:
-    """A model on the whole bag: compare figures and the chi-square of the residual."""
-
-    dte_rms_error_m: tuple       # per condition (compare's dte_rms_error_m)
-    accel_rms_error_m_s2: tuple  # per condition
-    chi2: float                  # sum over conditions and blocks of the whitened residual^2
-    dof: int                     # its degrees of freedom (sum of n_eff)
-    residuals: tuple             # per condition: (pinion TSA, wheel TSA) of the DTE residual [m]
-
-    @property
-    def errors(self):
-        """``{'dte_rms_m', 'accel_rms_m_s2'}``: RMS over the conditions."""
-        return {'dte_rms_m': float(np.sqrt(np.mean(np.square(self.dte_rms_error_m)))),
-                'accel_rms_m_s2': float(np.sqrt(np.mean(np.square(self.accel_rms_error_m_s2))))}
-
-    @property
-    def ratio(self):
-        """Whitened residual RMS relative to the floor (1.0 = at the floor)."""
-        return math.sqrt(self.chi2 / self.dof)
-
-
 class _Problem:
-    """A measurement, a base model and its conditions: evaluates candidate models."""
+    """The comparison plus the nuisances: residual functions of hypotheses."""
 
-    def __init__(self, measurement, model, fit_wheel_revolutions):
-        self.measurement = measurement
+    def __init__(self, measurement, model, chain, settings, fit_wheel_revolutions):
         self.model = model
-        self.geometry = GearGeometry.from_parameters(model.params)
-        g = self.geometry
-        self.teeth = {'pinion': g.z1, 'wheel': g.z2}
-        if not measurement.segments:
-            raise ParameterError(
-                'bag segments', 0, 'at least one steady operating condition of >= 3 wheel '
-                'revolutions (record longer at constant speed and load)')
-        self.conditions = tuple(
-            _condition(measurement, seg, g, fit_wheel_revolutions, self._quantization_floor)
-            for seg in measurement.segments)
-        self.n_simulations = 0
-        self.base_window_residual = self.window_residual(model)
+        self.chain = chain
+        self.comparison = Comparison(measurement, model, chain, settings['tolerance'], settings['accel_gain_sd'],
+                                     settings['torque_covariance'], fit_wheel_revolutions)
+        nuisance = [p for p in PARAMETERS if p.key in NUISANCE]
+        self.nuisance = free_parameters(model, chain, nuisance, prior_sd=settings['nuisance_sd'])
 
-    def _quantization_floor(self, measured, shaft):
-        """Residual floor of one shaft's DTE TSA from encoder quantization alone [m]."""
-        g = self.geometry
-        floor = analysis.measurement_floor(
-            g.rb1, g.rb2, self.measurement.sample_rate_hz, measured.dte.cutoff_hz,
-            _revolutions(measured, 'pinion'), _revolutions(measured, 'wheel'))
-        return math.sqrt(2.0) * (floor.pinion_tsa_rms_m if shaft == 'pinion'
-                                 else floor.wheel_tsa_rms_m)
+    def build(self, hypothesis, values):
+        """The model of a hypothesis with its values and the nuisances applied."""
+        own = {k: v for k, v in values.items() if k not in NUISANCE}
+        nuisance = {k: v for k, v in values.items() if k in NUISANCE}
+        model = hypothesis.build(self.model, own) if hypothesis is not None else self.model
+        return apply_values(model, self.chain, nuisance, reference=self.model)[0]
 
-    def window_residual(self, model):
-        """Whitened residual of ``model`` on the fit windows (one replay per condition)."""
-        parts = []
-        for c in self.conditions:
-            self.n_simulations += 1
-            replay = cmp.replay_model(model, self.measurement, c.window)
-            union = self.measurement.segment_slice(c.window)
-            signatures = {}
-            for shaft, w in c.shaft_windows.items():
-                sl = self.measurement.segment_slice(w)
-                part = slice(sl.start - union.start, sl.stop - union.start)
-                signatures[shaft] = _replay_signature(replay, self.geometry,
-                                                      self.measurement.counts_per_rev, part)
-            parts.append(_whitened(c.measured_window, signatures, c.window_floor, self.teeth))
-        return np.concatenate(parts)
+    def residual(self, hypothesis, span, fixed_nuisance=None):
+        """CachedResidual of a hypothesis (None: the null) with the nuisances, on a span.
 
-    def window_dof(self):
-        """Degrees of freedom of the window chi-square."""
-        per_condition = sum(_effective_samples(self.teeth[shaft]) for _, shaft in _BLOCKS)
-        return per_condition * len(self.conditions)
+        ``fixed_nuisance`` {key: value} holds the nuisances instead of fitting them.
+        """
+        own = hypothesis.free if hypothesis is not None else ()
+        free = own if fixed_nuisance is not None else own + self.nuisance
+        base = self.comparison.evaluate(self.model, span=span)[0].vector
 
-    def evaluate(self, model):
-        """The model on the whole bag (compare figures and chi-square)."""
-        self.n_simulations += len(self.conditions)
-        result = cmp.compare(self.measurement, model, segments=[c.segment for c in self.conditions])
-        rows = result.to_json()['conditions']
-        chi2, dof, residuals = 0.0, 0, []
-        for c, cr in zip(self.conditions, result.conditions):
-            r = _whitened(c.measured_full, cr.model, c.floor, self.teeth)
-            chi2 += float(r @ r)
-            dof += sum(_effective_samples(self.teeth[shaft]) for _, shaft in _BLOCKS)
-            residuals.append(tuple(_tsa_mean(c.measured_full, 'dte', s) - _tsa_mean(cr.model, 'dte', s)
-                                   for s in ('pinion', 'wheel')))
-        return _Evaluation(tuple(r['dte_rms_error_m'] for r in rows),
-                           tuple(r['accel_rms_error_m_s2'] for r in rows), chi2, dof, tuple(residuals))
+        def residual_of_values(values):
+            values = dict(fixed_nuisance or {}, **values)
+            try:
+                r = self.comparison.evaluate(self.build(hypothesis, values), span=span)[0].vector
+            except (ParameterError, FloatingPointError, ValueError):
+                return 10.0 * base
+            return r if np.all(np.isfinite(r)) else 10.0 * base
+
+        return CachedResidual(residual_of_values, free)
+
+    def fit(self, hypothesis, start):
+        """Refine a hypothesis (with the nuisances) on the windows, then a step on the whole bag."""
+        window = self.residual(hypothesis, 'window')
+        fit_w = refine(window, start, max_nfev=REFINE_EVALUATIONS)
+        full = self.residual(hypothesis, 'full')
+        fit = refine(full, fit_w.values, max_nfev=2)
+        return fit, window.n_evaluations + full.n_evaluations
 
 
-def _replay_signature(replay, geometry, counts_per_rev, part=slice(None)):
-    """compare.Signature of (a slice of) a model replay (its signals went through the sensors)."""
-    return cmp.signature(replay.time_s[part], replay.pinion_angle_rad[part],
-                         replay.wheel_angle_rad[part], replay.accel_loa_m_s2[part],
-                         replay.sample_rate_hz, geometry, counts_per_rev)
+def _errors(evaluation, n):
+    """compare's figures of an evaluation: DTE and acceleration RMS errors, RMS over the conditions."""
+    return {'dte_rms_m': float(np.sqrt(np.mean([evaluation.rms_error('dte', i) ** 2 for i in range(n)]))),
+            'accel_rms_m_s2': float(np.sqrt(np.mean([evaluation.rms_error('accel', i) ** 2 for i in range(n)])))}
 
 
-def _residual_function(problem, hypothesis):
-    """CachedResidual of a hypothesis on the problem's fit windows.
-
-    Values outside the model's valid domain (e.g. a real contact ratio >= 2)
-    get ten times the baseline residual.
-    """
-    def residual_of_values(values):
-        try:
-            r = problem.window_residual(hypothesis.build(problem.model, values))
-        except (ParameterError, FloatingPointError, ValueError):
-            return 10.0 * problem.base_window_residual
-        if not np.all(np.isfinite(r)):
-            return 10.0 * problem.base_window_residual
-        return r
-
-    return CachedResidual(residual_of_values, hypothesis.free)
+def _floors(comparison):
+    """The noise floors of compare's two errors, RMS over the conditions."""
+    out = {}
+    for key, signal in (('dte_rms_m', 'dte'), ('accel_rms_m_s2', 'accel')):
+        per = [0.5 * sum(float(np.sum(t.noise[signal, s])) for s in ('pinion', 'wheel'))
+               for t in comparison.targets['full']]
+        out[key] = math.sqrt(float(np.mean(per)))
+    return out
 
 
-def diagnose(measurement, model, hypotheses=None, fit_wheel_revolutions=FIT_WHEEL_REVOLUTIONS):
-    """Find the physical effect (or mis-set parameter) the model is missing.
+def _raises_no_error(before, after, floors):
+    """True when neither of compare's errors grows measurably (ERROR_SLACK, FLOOR_SLACK)."""
+    return all(after[k] <= before[k] * (1 + ERROR_SLACK) + FLOOR_SLACK * floors[k] for k in before)
+
+
+def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=FIT_WHEEL_REVOLUTIONS):
+    """Find the physical effect (or the calibration) the model is missing (module docstring).
 
     Parameters
     ----------
-    measurement : gear_model.compare.Measurement
-        What the bench recorded (never ground truth), with its segments.
-    model : gear_model.model.GearPairModel
-        The model to diagnose.
+    measurement : gear_model.measurement.Measurement
+        What the bench recorded (never ground truth).
+    model : GearPairModel
+        The model (calibrated: its ``calibration`` section sets the tolerances and priors).
+    chain : gear_model.chain.MeasurementChain
     hypotheses : sequence of Hypothesis, optional
-        Default: every catalogue effect the model lacks
-        (:func:`effect_hypotheses`) and the calibration parameters
-        (:func:`calibration_hypotheses`).
+        Default: :func:`effect_hypotheses` and :func:`recalibration_hypothesis`.
     fit_wheel_revolutions : int
-        Wheel revolutions per condition used for the fits (the ranking and
-        the errors use the whole bag).
 
     Returns
     -------
@@ -940,157 +397,160 @@ def diagnose(measurement, model, hypotheses=None, fit_wheel_revolutions=FIT_WHEE
         raise ParameterError('fit_wheel_revolutions', fit_wheel_revolutions,
                              'an integer >= 2 (wheel revolutions per fit window, default %d)'
                              % FIT_WHEEL_REVOLUTIONS)
-    problem = _Problem(measurement, model, fit_wheel_revolutions)
-    before = problem.evaluate(model)
+    settings = settings_of(model)
+    problem = _Problem(measurement, model, chain, settings, fit_wheel_revolutions)
+    comparison = problem.comparison
+    n_cond = len(comparison.spans['full'])
+    base_eval = comparison.evaluate(model)[0]
+    before = _errors(base_eval, n_cond)
+    floors = _floors(comparison)
+    # the null: nuisances only
+    null_fit, _ = problem.fit(None, {p.name: p.prior_centre for p in problem.nuisance})
+    null_values = {p.name: null_fit.values[p.name] for p in problem.nuisance}
+    null_eval = comparison.evaluate(problem.build(None, null_values))[0]
+    null_cost = null_fit.cost + null_fit.prior_cost
+    n_data = null_fit.n_data
+    window_null = problem.residual(None, 'window')
+    window_null_cost = window_null.total_cost(null_values)
     if hypotheses is None:
-        hypotheses = effect_hypotheses(model) + calibration_hypotheses(model)
-    teeth = _suspect_wheel_teeth(before, problem.geometry.z2)
-    base = problem.base_window_residual
-    base_cost = float(base @ base)
+        hypotheses = effect_hypotheses(model) + [recalibration_hypothesis(model, chain)]
+    teeth = _suspect_wheel_teeth(null_eval, comparison)
     swept = []
     for hypothesis in hypotheses:
         hypothesis = _with_tooth_guesses(hypothesis, teeth)
-        residual = _residual_function(problem, hypothesis)
-        values = sweep_hypothesis(residual, start=hypothesis.baseline or None)
-        swept.append((residual(values)[0], hypothesis, residual, values))
+        residual = problem.residual(hypothesis, 'window', fixed_nuisance=null_values)
+        values = dict(sweep(residual), **null_values)
+        swept.append((residual.total_cost(values) + (window_null_cost - window_null(null_values)[0]),
+                      hypothesis, values, residual.n_evaluations))
     swept.sort(key=lambda item: item[0])
-    dof = problem.window_dof()
-
-    def variance_scale(cost, n, k):
-        # worst-case projection: the whole remaining residual treated as a systematic
-        # pattern (replay fidelity is not noise), at least the chi-square's dof
-        return max(cost, float(dof - k))
-
     candidates = []
-    for rank, (cost, hypothesis, residual, values) in enumerate(swept):
-        # an effect none of whose sweep points beats the model explains nothing;
-        # a calibration's sweep skips the model's own value, so it always may refine
-        contender = hypothesis.kind == 'calibration' or cost < base_cost
-        try:
-            if rank < REFINED_HYPOTHESES and contender:
-                fit = refine_hypothesis(residual, values, variance_scale)
-                fitted_model = hypothesis.build(problem.model, fit.values)
-                after = problem.evaluate(fitted_model)
-                explained = _explained_fraction(before.chi2, after.chi2, before.dof)
-            else:
-                fit = Fit(values, {p.name: None for p in hypothesis.free}, cost,
-                          residual.n_evaluations)
-                fitted_model = hypothesis.build(problem.model, fit.values)
-                after = None
-                explained = _explained_fraction(base_cost, cost, dof)
-        except ParameterError:
-            continue
-        candidates.append(_candidate(problem, hypothesis, fit, fitted_model, before, after,
-                                     explained))
-    # refined candidates (whole-bag figures) first, then the swept-only ones
-    candidates.sort(key=lambda c: (c.error_after is None, -c.explained_fraction))
-    conditions = tuple(_condition_floor(c, before, i) for i, c in enumerate(problem.conditions))
-    verdict = _verdict(before.ratio, candidates)
-    words = _words(problem, before, verdict)
+    for rank, (cost, hypothesis, values, n_sweep) in enumerate(swept):
+        k = len([p for p in hypothesis.free])
+        if rank < REFINED_HYPOTHESES and cost < window_null_cost:
+            fit, n_fit = problem.fit(hypothesis, values)
+            fitted = problem.build(hypothesis, fit.values)
+            after_eval = comparison.evaluate(fitted)[0]
+            total = fit.cost + fit.prior_cost
+            delta_bic = null_cost - total - k * math.log(n_data)
+            explained = _explained(null_eval.chi2, after_eval.chi2, null_eval.dof)
+            after = _errors(after_eval, n_cond)
+            eligible = _raises_no_error(before, after, floors)
+            values, uncertainty, n_rep = fit.values, fit.uncertainty, n_sweep + n_fit
+        else:
+            n_window = comparison.evaluate(model, span='window')[0].dof
+            delta_bic = window_null_cost - cost - k * math.log(n_window)
+            explained = _explained(window_null_cost, cost, n_window)
+            after, eligible, uncertainty, n_rep = None, False, {p.name: None for p in hypothesis.free}, n_sweep
+            fitted = problem.build(hypothesis, values)
+        own = {p.name: values[p.name] for p in hypothesis.free}
+        nuisance = {p.name: values.get(p.name, null_values[p.name]) for p in problem.nuisance}
+        nuisance['mesh_phase_rad'] = null_eval.mesh_phase_rad
+        candidates.append(Candidate(
+            kind=hypothesis.kind, name=hypothesis.name, parameters=_reported(hypothesis, own),
+            uncertainty={p.name: uncertainty.get(p.name) for p in hypothesis.free}, nuisance=nuisance,
+            error_before=before, error_after=after, explained_fraction=explained, delta_bic=delta_bic,
+            n_parameters=k, evidence='', eligible=eligible, n_replays=n_rep, model=fitted))
+    candidates.sort(key=lambda c: (not c.refined, -c.delta_bic))
+    candidates = [replace(c, evidence=_evidence(c, hypotheses, comparison, null_eval)) for c in candidates]
+    families = family_chi2(null_eval, comparison)
+    verdict = _verdict(candidates, families, settings)
+    conditions = tuple(_condition_row(comparison, base_eval, null_eval, i) for i in range(n_cond))
+    words = _words(comparison, null_eval, families, verdict, measurement)
     return Diagnosis(conditions=conditions, candidates=tuple(candidates), verdict=verdict,
-                     residual_to_floor_ratio=before.ratio, words=words,
-                     warnings=tuple(measurement.warnings), n_simulations=problem.n_simulations)
+                     residual_to_floor_ratio=null_eval.ratio, families=tuple(families), words=words,
+                     warnings=tuple(measurement.warnings), n_simulations=comparison.n_replays,
+                     mesh_phase_rad=null_eval.mesh_phase_rad,
+                     settings={'calibrated': settings['calibrated'], 'tolerance': settings['tolerance'],
+                               'accel_gain_sd': settings['accel_gain_sd'], 'chain': chain.source})
 
 
-def _suspect_wheel_teeth(before, z2, n_teeth=2):
+def _reported(hypothesis, own):
+    """Parameters as reported: integers as int."""
+    out = {}
+    for p in hypothesis.free:
+        v = own[p.name]
+        out[p.name] = int(v) if p.kind == 'integer' else float(v)
+    return out
+
+
+def _explained(chi2_before, chi2_after, dof):
+    """Share of the chi-square above its floor (= dof) that a hypothesis removes."""
+    excess = chi2_before - dof
+    if excess <= 0.0:
+        return 0.0
+    return float(min(max((chi2_before - chi2_after) / excess, -10.0), 1.0))
+
+
+def _wheel_residual_tsa(evaluation, comparison, index):
+    """The DTE residual of condition ``index`` vs wheel angle (non-mesh wheel orders) [m]."""
+    g = comparison.geometry
+    orders = comparison.targets['full'][index].measured.orders['wheel']
+    n = g.z2 * 64
+    c = np.zeros(n // 2 + 1, dtype=complex)
+    c[orders] = evaluation.residual[index]['dte', 'wheel']
+    return np.fft.irfft(c, n=n) * n / 2.0
+
+
+def _suspect_wheel_teeth(evaluation, comparison, n_teeth=2):
     """Wheel teeth to try for a local defect: where the DTE residual deviates most.
 
-    Tooth ``j`` meshes from wheel angle ``j * 2 pi / z2`` for about a contact
-    ratio of tooth pitches, so the deviation of a soft tooth ``j`` shows in
-    tooth windows ``j`` and ``j + 1``: both ``j`` and ``j - 1`` are tried for
-    each of the ``n_teeth`` largest windows.
+    Tooth ``j`` meshes from wheel angle ``j 2 pi / z2`` for about a contact
+    ratio of tooth pitches, so both ``j`` and ``j - 1`` are tried for each of
+    the ``n_teeth`` largest windows.
     """
-    energy = sum(analysis.split_by_tooth(res_w, z2) ** 2 for _, res_w in before.residuals)
+    z2 = comparison.geometry.z2
+    energy = sum(analysis.split_by_tooth(_wheel_residual_tsa(evaluation, comparison, i), z2) ** 2
+                 for i in range(len(comparison.spans['full'])))
     top = np.argsort(energy)[::-1][:n_teeth]
     return tuple(sorted({int(j) % z2 for t in top for j in (t, t - 1)}))
 
 
 def _with_tooth_guesses(hypothesis, teeth):
     """The hypothesis with its wheel-tooth index swept over the suspect teeth only."""
-    free = tuple(replace(p, guesses=teeth) if p.kind == 'integer' and 'wheel_tooth' in p.name
-                 else p for p in hypothesis.free)
+    free = tuple(replace(p, guesses=teeth) if p.kind == 'integer' and 'wheel_tooth' in p.name else p
+                 for p in hypothesis.free)
     return replace(hypothesis, free=free)
 
 
-def _explained_fraction(chi2_before, chi2_after, dof):
-    """Share of the chi-square above its floor (= dof) that a hypothesis removes."""
-    excess = chi2_before - dof
-    if excess <= 0.0:
-        return 0.0
-    return float(min((chi2_before - chi2_after) / excess, 1.0))
-
-
-def _candidate(problem, hypothesis, fit, fitted_model, before, after, explained):
-    if hypothesis.kind == 'calibration':
-        scale = fit.values['scale[-]']
-        parameters = {'scale[-]': scale}
-        uncertainty = {'scale[-]': fit.uncertainty['scale[-]']}
-        for key, value in hypothesis.baseline.items():
-            if key != 'scale[-]':
-                parameters[key] = value * scale
-                sd = fit.uncertainty['scale[-]']
-                uncertainty[key] = None if sd is None else abs(value) * sd
-    else:
-        parameters = {p.name: fit.values[p.name] for p in hypothesis.free}
-        uncertainty = {p.name: fit.uncertainty[p.name] for p in hypothesis.free}
-    evidence = _evidence(problem, hypothesis, parameters, uncertainty, before, after, explained)
-    return Candidate(kind=hypothesis.kind, name=hypothesis.name, parameters=parameters,
-                     uncertainty=uncertainty, error_before=before.errors,
-                     error_after=None if after is None else after.errors,
-                     explained_fraction=explained, evidence=evidence,
-                     n_replays=fit.n_evaluations, model=fitted_model)
-
-
-def _verdict(ratio, candidates):
-    """Decision from the residual-to-floor ratio and the ranked candidates."""
-    if ratio <= AT_FLOOR_RATIO:
+def _verdict(candidates, families, settings):
+    """Decision from the evidence of the refined candidates and the residual's families."""
+    eligible = [c for c in candidates if c.refined and c.eligible and c.delta_bic >= EVIDENCE_THRESHOLD]
+    if eligible:
+        best = max(eligible, key=lambda c: c.delta_bic)
+        if best.kind == 'calibration':
+            return {'kind': 'calibration_error', 'effect': best.name,
+                    'text': 'calibration error: the bench values do not fit this run (delta BIC %.0f, no effect '
+                            'does better); %s' % (best.delta_bic, 'calibrate on a healthy run of this bench '
+                                                  '(gear-bench calibrate) and diagnose again' if not
+                                                  settings['calibrated'] else 'the bench changed since its '
+                                                  'calibration: recalibrate on a healthy run')}
+        return {'kind': 'missing_effect', 'effect': best.name,
+                'text': 'missing effect: %s (delta BIC %.0f for %d parameter(s); DTE RMS error %.3g -> %.3g m)' % (
+                    best.name, best.delta_bic, best.n_parameters, best.error_before['dte_rms_m'],
+                    best.error_after['dte_rms_m'])}
+    above = [f for f in families if f['z_score'] > FAMILY_Z_LIMIT]
+    if not above:
         return {'kind': 'no_missing_effect', 'effect': None,
-                'text': 'no missing effect found: the residual is {:.2f} x the measurement floor '
-                        '(<= {:.2f})'.format(ratio, AT_FLOOR_RATIO)}
-    refined = [c for c in candidates if c.error_after is not None]
-    effects_ = [c for c in refined if c.kind == 'effect']
-    calibrations = [c for c in refined if c.kind == 'calibration']
-    best_effect = effects_[0] if effects_ else None
-    best_cal = calibrations[0] if calibrations else None
-    effect_fraction = best_effect.explained_fraction if best_effect else -np.inf
-    if (best_cal is not None and best_cal.explained_fraction >= MIN_EXPLAINED_FRACTION
-            and best_cal.explained_fraction >= effect_fraction - CALIBRATION_MARGIN):
-        scale = best_cal.parameters['scale[-]']
-        return {'kind': 'calibration_error', 'effect': best_cal.name,
-                'text': 'calibration error: {} is {:+.0f} % off (x{:.3f}); it explains {:.0f} % of '
-                        'the residual above the floor, no effect explains more'.format(
-                            best_cal.name, 100 * (scale - 1), scale,
-                            100 * best_cal.explained_fraction)}
-    if best_effect is not None and best_effect.explained_fraction >= MIN_EXPLAINED_FRACTION:
-        return {'kind': 'missing_effect', 'effect': best_effect.name,
-                'text': 'missing effect: {} (explains {:.0f} % of the residual above the floor; '
-                        'DTE RMS error {:.3g} -> {:.3g} m)'.format(
-                            best_effect.name, 100 * best_effect.explained_fraction,
-                            best_effect.error_before['dte_rms_m'],
-                            best_effect.error_after['dte_rms_m'])}
+                'text': 'no missing effect found: no hypothesis earns its parameters and every order family '
+                        'of the residual is at its floor'}
     return {'kind': 'unexplained', 'effect': None,
-            'text': 'the residual is {:.2f} x the floor but no catalogue effect or calibration '
-                    'parameter explains >= {:.0f} % of it'.format(ratio, 100 * MIN_EXPLAINED_FRACTION)}
+            'text': 'the residual is above its floor at %s, but no catalogue effect or recalibration explains '
+                    'it with delta BIC >= %.0f' % (', '.join('%s (z %.1f)' % (f['family'], f['z_score'])
+                                                             for f in above[:4]), EVIDENCE_THRESHOLD)}
 
 
-def _condition_floor(condition, before, index):
-    """Floors of one condition, synchronous like compare's errors (pinion and wheel TSA)."""
-    seg, m = condition.segment, condition.measured_full
-
-    def sync(floors, signal):
-        return math.hypot(*(floors[signal, s] for s in _SHAFTS))
-
-    return ConditionFloor(
-        pinion_speed_rpm=seg.pinion_speed_rpm, input_torque_nm=seg.input_torque_nm,
-        n_pinion_revolutions=_revolutions(m, 'pinion'), n_wheel_revolutions=_revolutions(m, 'wheel'),
-        dte_rms_error_m=before.dte_rms_error_m[index],
-        dte_floor_quantization_m=math.hypot(*condition.quantization_floor_m.values()),
-        dte_floor_empirical_m=sync(condition.empirical_floor, 'dte'),
-        dte_floor_replay_m=sync(condition.fidelity_floor, 'dte'),
-        dte_floor_m=sync(condition.floor, 'dte'),
-        accel_rms_error_m_s2=before.accel_rms_error_m_s2[index],
-        accel_floor_empirical_m_s2=sync(condition.empirical_floor, 'accel'),
-        accel_floor_m_s2=sync(condition.floor, 'accel'))
+def _condition_row(comparison, base_eval, null_eval, i):
+    seg = comparison.spans['full'][i]
+    t = comparison.targets['full'][i]
+    sig = t.measured
+    noise_dte = math.sqrt(0.5 * sum(float(np.sum(t.noise['dte', s])) for s in ('pinion', 'wheel')))
+    noise_acc = math.sqrt(0.5 * sum(float(np.sum(t.noise['accel', s])) for s in ('pinion', 'wheel')))
+    return {'pinion_speed_rpm': seg.pinion_speed_rpm, 'input_torque_nm': seg.input_torque_nm,
+            'start_s': seg.start_s, 'duration_s': seg.stop_s - seg.start_s,
+            'n_pinion_revolutions': sig.n_revolutions('pinion'), 'n_wheel_revolutions': sig.n_revolutions('wheel'),
+            'dte_rms_error_m': base_eval.rms_error('dte', i), 'dte_floor_m': noise_dte,
+            'accel_rms_error_m_s2': base_eval.rms_error('accel', i), 'accel_floor_m_s2': noise_acc,
+            'residual_to_floor_ratio': math.sqrt(null_eval.chi2_of(i) / null_eval.dof_of(i))}
 
 
 def _format_value(name, value, sd):
@@ -1101,62 +561,59 @@ def _format_value(name, value, sd):
     return '%s = %.4g +- %.2g' % (name, value, sd)
 
 
-def _load_trend(problem, before, load_scaling=None):
-    """Words on how the DTE residual changes with load, or '' for one load.
-
-    With ``load_scaling`` ('none', 'linear', ...) of an effect, says whether
-    the measured trend agrees (within a factor 1.4).
-    """
-    by_load = sorted((c.segment.input_torque_nm, e) for c, e in
-                     zip(problem.conditions, before.dte_rms_error_m))
-    if len(by_load) < 2 or by_load[0][0] == by_load[-1][0]:
+def _load_words(comparison, candidate, hypotheses):
+    """How the evidence depends on load: the load scaling check, or the one-load caveat."""
+    loads = sorted({round(s.input_torque_nm, 1) for s in comparison.spans['full']})
+    hyp = next(h for h in hypotheses if h.name == candidate.name)
+    if len(loads) < 2 or loads[-1] < 1.2 * loads[0]:
+        if candidate.name in ('profile_error', 'recalibration') or hyp.load_scaling in ('none', 'linear'):
+            return ('one load only: a load-independent (static, e.g. profile) error and a load-proportional '
+                    '(stiffness) error at the mesh harmonics cannot be told apart; record a second load')
         return ''
-    (t0, e0), (t1, e1) = by_load[0], by_load[-1]
-    growth = e1 / max(e0, 1e-30)
-    words = '; the DTE residual changes x%.2f from %.3g to %.3g N m' % (growth, t0, t1)
-    expected = {'none': 1.0, 'linear': t1 / t0}.get(load_scaling)
-    if expected is not None:
-        agrees = 1 / 1.4 <= growth / expected <= 1.4
-        words += ' (%s with load scaling %r: x%.2f)' % (
-            'consistent' if agrees else 'not consistent', load_scaling, expected)
-    return words
+    if candidate.model is None or hyp.load_scaling not in ('none', 'linear'):
+        return ''
+    return 'fitted jointly at %s N m: the model carries its load scaling (%r) through both loads' % (
+        ' and '.join('%g' % v for v in loads), hyp.load_scaling)
 
 
-def _evidence(problem, hypothesis, parameters, uncertainty, before, after, explained):
-    """The physical evidence for a candidate, in words."""
-    fitted = ', '.join(_format_value(k, v, uncertainty.get(k)) for k, v in parameters.items())
-    if after is None:
+def _evidence(candidate, hypotheses, comparison, null_eval):
+    """The evidence for a candidate, in words."""
+    c = candidate
+    fitted = ', '.join(_format_value(k, v, c.uncertainty.get(k)) for k, v in c.parameters.items())
+    if not c.refined:
         words = ['swept only (not among the best after the coarse sweep): %s' % fitted,
-                 'removes %.0f %% of the fit-window residual above the floor' % (100 * explained)]
+                 'delta BIC %.1f on the fit windows for %d parameter(s)' % (c.delta_bic, c.n_parameters)]
     else:
         words = ['fitted %s' % fitted,
-                 'removes %.0f %% of the residual above the floor (DTE and acceleration, '
-                 'whitened); DTE RMS error %.3g -> %.3g m, residual %.2f -> %.2f x floor' % (
-                     100 * explained, before.errors['dte_rms_m'], after.errors['dte_rms_m'],
-                     before.ratio, after.ratio)]
-    load_scaling = None
-    if hypothesis.kind == 'effect':
-        cls = effects.REGISTRY[hypothesis.name]
-        load_scaling = cls.load_scaling
-        words.append('signature: %s (load scaling: %s)' % (cls.signature, cls.load_scaling))
-    else:
-        words.append('a mis-set %s changes %s' % (hypothesis.name, hypothesis.signature))
-    trend = _load_trend(problem, before, load_scaling)
-    return '; '.join(words) + trend
+                 'delta BIC %.1f for %d parameter(s) (%.0f %% of the residual above the floor removed); DTE RMS '
+                 'error %.3g -> %.3g m, acceleration %.3g -> %.3g m/s^2' % (
+                     c.delta_bic, c.n_parameters, 100 * c.explained_fraction, c.error_before['dte_rms_m'],
+                     c.error_after['dte_rms_m'], c.error_before['accel_rms_m_s2'], c.error_after['accel_rms_m_s2'])]
+        if not c.eligible:
+            words.append('NOT a verdict: it raises compare\'s DTE or acceleration error on the whole bag')
+    hyp = next(h for h in hypotheses if h.name == c.name)
+    words.append('signature: %s%s' % (hyp.signature, '' if hyp.load_scaling is None else
+                                      ' (load scaling: %s)' % hyp.load_scaling))
+    load = _load_words(comparison, c, hypotheses)
+    if load:
+        words.append(load)
+    return '; '.join(words)
 
 
-def _words(problem, before, verdict):
-    """Where the baseline residual is (orders, teeth), the floor, and the verdict."""
-    g = problem.geometry
+def _words(comparison, null_eval, families, verdict, measurement):
+    """Where the residual is (families), the floor, and the verdict."""
     lines = []
-    for c, (res_p, res_w), err in zip(problem.conditions, before.residuals, before.dte_rms_error_m):
-        split = analysis.split_energy_by_order(res_p, res_w, g.z1, g.z2)
-        teeth = analysis.split_by_tooth(res_w, g.z2)
-        lines.append('%.0f rpm, %.3g N m: DTE RMS error %.3g m (floor %.3g m); %s; largest '
-                     'wheel-tooth deviation at tooth %d (%.3g m RMS)' % (
-                         c.segment.pinion_speed_rpm, c.segment.input_torque_nm, err,
-                         math.hypot(*(c.floor['dte', s] for s in _SHAFTS)),
-                         analysis.describe_order_split(split),
-                         int(np.argmax(teeth)), float(np.max(teeth))))
-    lines.append('residual / floor = %.2f; %s' % (before.ratio, verdict['text']))
+    for i, seg in enumerate(comparison.spans['full']):
+        lines.append('%s: DTE RMS error %.3g m, acceleration %.3g m/s^2 (model with its nuisances fitted); '
+                     'residual / floor %.2f' % (seg.label, null_eval.rms_error('dte', i),
+                                                null_eval.rms_error('accel', i),
+                                                math.sqrt(null_eval.chi2_of(i) / null_eval.dof_of(i))))
+    above = [f for f in families if f['z_score'] > FAMILY_Z_LIMIT]
+    if above:
+        lines.append('order families above the floor: ' + ', '.join(
+            '%s (z %.1f)' % (f['family'], f['z_score']) for f in above[:6]))
+    lines.append('mesh phase of the encoders\' zero: %.4f rad%s' % (
+        null_eval.mesh_phase_rad, '' if measurement.dte_mean_known else
+        ' (zeroed under load: the DTE mean is not known)'))
+    lines.append(verdict['text'])
     return '\n'.join(lines)

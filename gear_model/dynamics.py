@@ -37,7 +37,17 @@ driven inertia (pinion, or motor side with input_shaft_compliance),
 with ``theta_ref = integral of w_ref`` (the integral of the speed error is the
 angle error), critically damped with bandwidth ``speed_loop_bandwidth_hz``.
 It makes the model's shaft angle follow the reference at low frequency while
-the mesh dynamics above the loop bandwidth stay the model's own.
+the mesh dynamics above the loop bandwidth stay the model's own. With
+``angle_lock`` (a replay of measured data, :mod:`gear_model.replay`) the loop
+also integrates the angle error,
+``T_drive = T_ff + I_eq (3 omega_c (w_ref - w) + 3 omega_c^2 e + omega_c^3 int e dt)``,
+``e = theta_ref - theta`` (triple pole at omega_c), so a constant error of the
+feed-forward (a torque meter's offset or span, friction the model lacks)
+leaves no angle error in steady state; and it acts on the rigid-body angle
+``theta1 - kappa (dte - dte0) / rb1``, ``kappa = I2 r^2 / (I1 + I2 r^2)``,
+``r = rb1 / rb2``, which the mesh force does not move, so that the loop adds
+no damping to the mesh vibration (on the pinion angle, its speed term would
+act as a viscous damper of 20-30 % of the mesh damping at mesh frequencies).
 """
 from __future__ import annotations
 
@@ -49,7 +59,7 @@ from numba import njit
 from gear_model.parameters import ParameterError
 
 __all__ = ['CHANNELS', 'SimulationResult', 'PlantStepper', 'simulate', 'OMEGA_H_MAX',
-           'BRAKE_SPEED_SCALE_RAD_S', 'DEFAULT_SPEED_LOOP_BANDWIDTH_HZ', 'STATE_KEYS']
+           'BRAKE_SPEED_SCALE_RAD_S', 'FRICTION_REGULARISATION_M_S', 'DEFAULT_SPEED_LOOP_BANDWIDTH_HZ', 'STATE_KEYS']
 
 #: Per-sample output channels (docs/design.md), column order of PlantStepper.advance.
 #: contact_state: +1 driving flank, 0 separated (inside the backlash), -1 back flank;
@@ -69,13 +79,16 @@ OMEGA_H_MAX = 0.3
 BRAKE_SPEED_SCALE_RAD_S = 0.5
 #: |wheel_speed| / BRAKE_SPEED_SCALE_RAD_S above which tanh = +-1 in double precision.
 BRAKE_LINEAR_LIMIT = 20.0
+#: Sliding speed over which the friction force reverses at the pitch point [m/s]: sgn(v_s) is
+#: tanh(v_s / this) (ASSUMED; at 600 rpm the reversal then takes ~0.1 ms, 5 DAQ samples).
+FRICTION_REGULARISATION_M_S = 0.02
 #: Default bandwidth of the virtual speed loop [Hz].
 DEFAULT_SPEED_LOOP_BANDWIDTH_HZ = 20.0
 
 # indices of the packed parameter vector
 (_RB1, _RB2, _INV_I1, _INV_I2, _INV_IM, _KS, _CS, _MOTOR, _START, _INV_PITCH, _PITCH,
- _ENGAGE, _INV_STEP, _NK, _CM, _HB, _MU, _L0, _LOA, _INV_BRAKE_W, _KP, _KI, _TOOTH,
- _NPAIR, _INV_NPAIR, _INV_RB1, _NPAR) = range(27)
+ _ENGAGE, _INV_STEP, _NK, _CM, _HB, _MU, _L0, _LOA, _INV_BRAKE_W, _KP, _KI, _KII, _RIGID, _DTE0,
+ _INV_VREG, _TOOTH, _NPAIR, _INV_NPAIR, _INV_RB1, _NPAR) = range(31)
 # columns of the packed transmission-error table
 (_TE_BASIS, _TE_BASE, _TE_K, _TE_AD, _TE_CD, _TE_SD, _TE_AB, _TE_CB, _TE_SB, _TE_SHIFT,
  _TE_GROUP, _TE_NCOL) = range(12)
@@ -114,13 +127,11 @@ def _stiffness(th1, w1, w2, P, kp, ftab):
         if P[_MU] > 0.0:
             l1 = P[_L0] + P[_RB1] * phi
             l2 = P[_LOA] - l1
-            vs = w1 * l1 - w2 * l2
-            if vs > 0.0:
-                a1 += k * l1
-                a2 += k * l2
-            elif vs < 0.0:
-                a1 -= k * l1
-                a2 -= k * l2
+            # Coulomb's sgn(v_s), regularised over FRICTION_REGULARISATION_M_S (a step within one
+            # RK4 step would leave a sampling-grid artefact at non-mesh orders)
+            sg = math.tanh((w1 * l1 - w2 * l2) * P[_INV_VREG])
+            a1 += sg * k * l1
+            a2 += sg * k * l2
     return ktot, a1, a2
 
 
@@ -173,7 +184,7 @@ def _te(th1, th2, w1, w2, te):
 
 
 @njit(cache=True, inline='always')
-def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref, thref0, loop):
+def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref, thref0, ierr, loop):
     """Right-hand side of Eq. 25 (+ motor DOF) on scalars (kept in registers).
 
     Returns (theta1'', theta2'', theta_m', theta_m'', F, k, contact state, T_in, T_out).
@@ -217,11 +228,14 @@ def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref,
     else:
         tout = load * math.tanh(xb)
     motor = P[_MOTOR] > 0.0
-    th_c = thm if motor else th1
-    w_c = wm if motor else w1
+    # the loop's angle: the motor's, else the pinion's minus its share of the mesh deflection
+    # (_RIGID = 0 on the bench; with angle_lock the rigid-body angle, which the mesh force
+    # does not move, so the loop does not damp the mesh vibration)
+    th_c = thm if motor else th1 - P[_RIGID] * (dte - P[_DTE0])
+    w_c = wm if motor else w1 - P[_RIGID] * ddte
     tdrive = drive
     if loop:
-        tdrive += P[_KP] * (wref - w_c) + P[_KI] * (thref0 + wref * t_rel - th_c)
+        tdrive += P[_KP] * (wref - w_c) + P[_KI] * (thref0 + wref * t_rel - th_c) + P[_KII] * ierr
     if motor:
         tin = P[_KS] * (thm - th1) + P[_CS] * (wm - w1)
         dwm = (tdrive - tin) * P[_INV_IM]
@@ -251,6 +265,9 @@ def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out)
         ld = load[s]
         wr = wref[s] if loop else 0.0
         tr0 = thref[0]
+        ie = thref[1]
+        # angle error of the loop's angle at the sample start (integral action of the angle lock)
+        err0 = tr0 - (thm if P[_MOTOR] > 0.0 else th1 - P[_RIGID] * (rb1 * th1 - rb2 * th2 - P[_DTE0]))
         ns = n_sub
         if abs(w2 * P[_INV_BRAKE_W]) < BRAKE_LINEAR_LIMIT:
             # near standstill the brake is a stiff viscous term, rate load/(0.5 rad/s I2):
@@ -262,7 +279,7 @@ def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out)
             hh = 0.5 * h
             # stage 1 (its derivative at the sample start also gives the outputs)
             a1, b1, c1, d1, force, ktot, state, tin, tout = _deriv(
-                th1, th2, w1, w2, thm, wm, t0, P, kp, ftab, te, d, ld, wr, tr0, loop)
+                th1, th2, w1, w2, thm, wm, t0, P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
             if sub == 0:
                 out[s, 0] = th1
                 out[s, 1] = th2
@@ -280,15 +297,15 @@ def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out)
             v1, v2 = w1 + hh * a1, w2 + hh * b1
             a2, b2, c2, d2, _, _, _, _, _ = _deriv(
                 th1 + hh * w1, th2 + hh * w2, v1, v2, thm + hh * c1, wm + hh * d1, t0 + hh,
-                P, kp, ftab, te, d, ld, wr, tr0, loop)
+                P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
             u1, u2 = w1 + hh * a2, w2 + hh * b2
             a3, b3, c3, d3, _, _, _, _, _ = _deriv(
                 th1 + hh * v1, th2 + hh * v2, u1, u2, thm + hh * c2, wm + hh * d2, t0 + hh,
-                P, kp, ftab, te, d, ld, wr, tr0, loop)
+                P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
             x1, x2 = w1 + h * a3, w2 + h * b3
             a4, b4, c4, d4, _, _, _, _, _ = _deriv(
                 th1 + h * u1, th2 + h * u2, x1, x2, thm + h * c3, wm + h * d3, t0 + h,
-                P, kp, ftab, te, d, ld, wr, tr0, loop)
+                P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
             th1 += h / 6.0 * (w1 + 2.0 * v1 + 2.0 * u1 + x1)
             th2 += h / 6.0 * (w2 + 2.0 * v2 + 2.0 * u2 + x2)
             thm += h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
@@ -297,6 +314,7 @@ def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out)
             wm += h / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
         if loop:
             thref[0] = tr0 + wr * dt
+            thref[1] = ie + err0 * dt
     y[0] = th1
     y[1] = th2
     y[2] = w1
@@ -304,10 +322,12 @@ def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out)
     y[4] = thm
     y[5] = wm
 
-def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ):
+def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, angle_lock=False):
     """Kernel inputs of a PlantSpec: (P tuple, pair table, tooth-factor table, TE table).
 
     P is a tuple (not an array) so numba keeps the constants in registers.
+    ``angle_lock`` gives the speed loop integral action on the angle error
+    (triple pole at the loop bandwidth; module docstring).
 
     The tooth-factor table is indexed by ``j mod (z1*z2/gcd)``: pair j uses pinion
     tooth j mod z1 and wheel tooth j mod z2 (docs/design.md).
@@ -333,10 +353,20 @@ def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ):
     P[_L0] = g.start_of_contact_m + g.rb1 * spec.start_offset_rad
     P[_LOA] = g.line_of_action_m
     P[_INV_BRAKE_W] = 1.0 / BRAKE_SPEED_SCALE_RAD_S
+    P[_INV_VREG] = 1.0 / FRICTION_REGULARISATION_M_S
     omega_c = 2.0 * math.pi * speed_loop_bandwidth_hz
     i_eq = spec.pinion_inertia_kg_m2 + spec.wheel_inertia_kg_m2 * (g.z1 / g.z2) ** 2 \
         + spec.motor_inertia_kg_m2
-    P[_KP], P[_KI] = i_eq * 2.0 * omega_c, i_eq * omega_c ** 2
+    if angle_lock:
+        P[_KP], P[_KI], P[_KII] = i_eq * 3.0 * omega_c, i_eq * 3.0 * omega_c ** 2, i_eq * omega_c ** 3
+        if not motor:
+            # rigid-body angle theta1 - kappa (dte - dte0) / rb1, kappa = I2 r^2 / (I1 + I2 r^2), r = rb1/rb2
+            r2 = (g.rb1 / g.rb2) ** 2
+            kappa = spec.wheel_inertia_kg_m2 * r2 / (spec.pinion_inertia_kg_m2 + spec.wheel_inertia_kg_m2 * r2)
+            P[_RIGID] = kappa / g.rb1
+            P[_DTE0] = spec.half_backlash_m + spec.input_torque_nm / (g.rb1 * spec.mean_stiffness_n_m)
+    else:
+        P[_KP], P[_KI] = i_eq * 2.0 * omega_c, i_eq * omega_c ** 2
     npair = g.z1 * g.z2 // math.gcd(g.z1, g.z2)
     j = np.arange(npair)
     ftab = spec.pinion_tooth_factor[j % g.z1] * spec.wheel_tooth_factor[j % g.z2]
@@ -515,11 +545,14 @@ class PlantStepper:
         Bandwidth of the virtual speed loop used when ``speed_reference_rad_s`` is given.
     initial_pinion_angle_rad : float
         theta1 at the start.
+    angle_lock : bool
+        Integral action of the speed loop on the angle error (a replay that
+        must follow a measured angle whatever the torque balance).
     """
 
     def __init__(self, model, sample_rate_hz=50_000, input_torque_nm=5.0, pinion_speed_rpm=600.0,
                  substeps=None, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
-                 initial_pinion_angle_rad=0.0):
+                 initial_pinion_angle_rad=0.0, angle_lock=False):
         self.model = model
         self.sample_rate_hz = _number('sample_rate_hz', sample_rate_hz, 1.0, 1e7, 'Hz')
         self.speed_loop_bandwidth_hz = _number('speed_loop_bandwidth_hz', speed_loop_bandwidth_hz,
@@ -528,7 +561,8 @@ class PlantStepper:
             substeps = int(_number('substeps', substeps, 1, 10_000, 'RK4 steps per sample'))
         self._fixed_substeps = substeps
         self.time_s = 0.0
-        self._thref = np.zeros(1)
+        self.angle_lock = bool(angle_lock)
+        self._thref = np.zeros(2)       # [reference angle, integral of the angle error]
         self._loop_on = False
         self.set_operating_point(input_torque_nm, pinion_speed_rpm)
         omega1 = self.pinion_speed_rpm * math.pi / 30.0
@@ -541,7 +575,8 @@ class PlantStepper:
         self.spec = self.model.build_spec(input_torque_nm, pinion_speed_rpm)
         self.input_torque_nm = self.spec.input_torque_nm
         self.pinion_speed_rpm = self.spec.pinion_speed_rpm
-        self._P, self._kp, self._ftab, self._te = pack_spec(self.spec, self.speed_loop_bandwidth_hz)
+        self._P, self._kp, self._ftab, self._te = pack_spec(self.spec, self.speed_loop_bandwidth_hz,
+                                                            self.angle_lock)
         self.substeps = self._fixed_substeps or substeps_for(
             self.spec, self.sample_rate_hz, self.speed_loop_bandwidth_hz)
 
@@ -549,13 +584,15 @@ class PlantStepper:
         """Dict of the state (STATE_KEYS, ``speed_reference_angle_rad``, ``time_s``)."""
         state = {k: float(v) for k, v in zip(STATE_KEYS, self._y)}
         state['speed_reference_angle_rad'] = float(self._thref[0])
+        state['angle_error_integral_rad_s'] = float(self._thref[1])
         state['speed_loop_on'] = self._loop_on
         state['time_s'] = self.time_s
         return state
 
     def set_state(self, state):
         """Restore a state from :meth:`get_state` (unknown keys raise ParameterError)."""
-        known = set(STATE_KEYS) | {'speed_reference_angle_rad', 'speed_loop_on', 'time_s'}
+        known = set(STATE_KEYS) | {'speed_reference_angle_rad', 'angle_error_integral_rad_s', 'speed_loop_on',
+                                   'time_s'}
         for key in state:
             if key not in known:
                 raise ParameterError('state.' + str(key), state[key], 'one of ' + ', '.join(sorted(known)))
@@ -564,6 +601,8 @@ class PlantStepper:
                 self._y[i] = _number('state.' + key, state[key], -1e12, 1e12, '')
         if 'speed_reference_angle_rad' in state:
             self._thref[0] = float(state['speed_reference_angle_rad'])
+        if 'angle_error_integral_rad_s' in state:
+            self._thref[1] = float(state['angle_error_integral_rad_s'])
         if 'speed_loop_on' in state:
             self._loop_on = bool(state['speed_loop_on'])
         if 'time_s' in state:
@@ -613,6 +652,7 @@ class PlantStepper:
                                -_SPEED_LIMIT_RAD_S, _SPEED_LIMIT_RAD_S, 'rad/s')
             if not self._loop_on:
                 self._thref[0] = self._y[4] if self.spec.motor_inertia_kg_m2 > 0.0 else self._y[0]
+                self._thref[1] = 0.0
                 self._loop_on = True
         out = np.empty((n, len(CHANNELS)))
         _advance(self._y, self._thref, 1.0 / self.sample_rate_hz, self.substeps, self._P,

@@ -23,6 +23,8 @@ import numpy as np
 import yaml
 
 from gear_model import effects as effects_registry
+from gear_model.chain import SENSOR_NODES, MeasurementChain
+from gear_model.sensors import node_parameters
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError, default_config_path, load_parameters
 
@@ -269,9 +271,15 @@ class GearPairModel:
         The gear-pair YAML the parameters came from (written back by to_dict).
     overrides : dict, optional
         Dotted-path overrides already applied to ``params`` (kept for to_dict).
+    sensors : dict, optional
+        The measurement chain ``{encoders|torque_meters|accelerometer: {parameter: value}}``
+        the model is compared through (:mod:`gear_model.chain`); None: the bag's.
+    calibration : dict, optional
+        The record of the calibration that set the values (:mod:`gear_model.calibration`).
     """
 
-    def __init__(self, params=None, effects=None, gear_pair_path=None, overrides=None):
+    def __init__(self, params=None, effects=None, gear_pair_path=None, overrides=None, sensors=None,
+                 calibration=None):
         if params is None:
             gear_pair_path = gear_pair_path or default_config_path()
             params = load_parameters(gear_pair_path)
@@ -279,14 +287,25 @@ class GearPairModel:
         self._effects = _resolve_effects(effects)
         self._gear_pair_path = gear_pair_path
         self._overrides = dict(overrides or {})
+        if sensors is not None:
+            MeasurementChain.from_mapping(sensors)           # validated; the keys given are kept
+            sensors = {node: dict(values or {}) for node, values in sensors.items()}
+        self.sensors = sensors
+        self.calibration = None if calibration is None else dict(calibration)
         self._spec_cache = {}
+
+    def _derived(self, params, effects, overrides):
+        """A new model with other physics, the same chain and calibration record."""
+        return GearPairModel(params, effects, self._gear_pair_path, overrides, self.sensors, self.calibration)
 
     # ---- construction --------------------------------------------------------
     @classmethod
     def from_yaml(cls, path):
-        """Load a model file (``gear_pair``, ``overrides``, ``effects`` keys).
+        """Load a model file (``gear_pair``, ``overrides``, ``effects``, ``sensors``, ``calibration``).
 
         ``gear_pair`` is relative to the model file; omitted -> config/gear_pair.yaml.
+        ``sensors`` is a mapping or the path of a ROS params file (e.g. ``../bench.yaml``)
+        whose ``encoders``, ``torque_meters`` and ``accelerometer`` sections are read.
         """
         with open(path, encoding='utf-8') as fh:
             tree = yaml.safe_load(fh) or {}
@@ -297,10 +316,10 @@ class GearPairModel:
         """Build from the dict layout of a model YAML file (see from_yaml)."""
         if not isinstance(tree, dict):
             raise ParameterError('<model file>', tree, 'a mapping with keys gear_pair, overrides, effects')
-        unknown = sorted(set(tree) - {'gear_pair', 'overrides', 'effects', 'description'})
+        valid = ('gear_pair', 'overrides', 'effects', 'sensors', 'calibration', 'description')
+        unknown = sorted(set(tree) - set(valid))
         if unknown:
-            raise ParameterError(unknown[0], tree[unknown[0]],
-                                 'unknown model key; valid: gear_pair, overrides, effects, description')
+            raise ParameterError(unknown[0], tree[unknown[0]], 'unknown model key; valid: ' + ', '.join(valid))
         gp = tree.get('gear_pair')
         path = default_config_path() if gp is None else os.path.normpath(os.path.join(base_dir, gp))
         if not os.path.isfile(path):
@@ -310,13 +329,17 @@ class GearPairModel:
         if not isinstance(overrides, dict):
             raise ParameterError('overrides', overrides, 'a mapping {dotted.path: value}')
         params = load_parameters(path).with_overrides(overrides)
-        return cls(params, tree.get('effects') or {}, gear_pair_path=path, overrides=overrides)
+        calibration = tree.get('calibration')
+        if calibration is not None and not isinstance(calibration, dict):
+            raise ParameterError('calibration', calibration, 'a mapping (as gear-bench calibrate writes it)')
+        return cls(params, tree.get('effects') or {}, gear_pair_path=path, overrides=overrides,
+                   sensors=_sensors(tree.get('sensors'), base_dir), calibration=calibration)
 
     def with_effect(self, name, **params):
         """A new model with effect ``name`` added (or replaced) with ``params``."""
         current = {e.name: e for e in self._effects}
         current[name] = effects_registry.get(name)(**params)
-        return GearPairModel(self._params, current, self._gear_pair_path, self._overrides)
+        return self._derived(self._params, current, self._overrides)
 
     def without_effect(self, name):
         """A new model without effect ``name`` (ParameterError if it is not on)."""
@@ -324,14 +347,18 @@ class GearPairModel:
             raise ParameterError('effects.' + str(name), None,
                                  'not in this model; effects on: {}'.format(list(self.effect_names)))
         rest = {e.name: e for e in self._effects if e.name != name}
-        return GearPairModel(self._params, rest, self._gear_pair_path, self._overrides)
+        return self._derived(self._params, rest, self._overrides)
 
     def with_overrides(self, overrides):
         """A new model with dotted-path gear-pair overrides (validated by the parameters API)."""
         merged = dict(self._overrides)
         merged.update(overrides)
-        return GearPairModel(self._params.with_overrides(overrides),
-                             {e.name: e for e in self._effects}, self._gear_pair_path, merged)
+        return self._derived(self._params.with_overrides(overrides), {e.name: e for e in self._effects}, merged)
+
+    def with_sensors(self, sensors, calibration=None):
+        """The same physics with another measurement chain (and calibration record)."""
+        return GearPairModel(self._params, {e.name: e for e in self._effects}, self._gear_pair_path,
+                             self._overrides, sensors, calibration)
 
     # ---- introspection -------------------------------------------------------
     @property
@@ -358,7 +385,7 @@ class GearPairModel:
                              'not in this model; effects on: {}'.format(list(self.effect_names)))
 
     def to_dict(self, base_dir=None):
-        """The model-file layout: ``{'gear_pair', 'overrides', 'effects'}``.
+        """The model-file layout: ``{'gear_pair', 'overrides', 'effects'}`` (+ ``sensors``, ``calibration``).
 
         ``gear_pair`` is written relative to ``base_dir`` when given (where the
         YAML will be saved), else absolute.
@@ -366,9 +393,14 @@ class GearPairModel:
         path = self._gear_pair_path or default_config_path()
         if base_dir is not None:
             path = os.path.relpath(path, base_dir)
-        return {'gear_pair': path,
+        tree = {'gear_pair': path,
                 'overrides': {str(k): _plain(v) for k, v in self._overrides.items()},
                 'effects': {e.name: e.params for e in self._effects}}
+        if self.sensors is not None:
+            tree['sensors'] = _plain(self.sensors)
+        if self.calibration is not None:
+            tree['calibration'] = _plain(self.calibration)
+        return tree
 
     def to_yaml(self, path=None):
         """YAML text of :meth:`to_dict`; also written to ``path`` when given."""
@@ -443,12 +475,33 @@ class GearPairModel:
 
 
 def _plain(value):
-    """numpy scalars/arrays -> Python numbers/lists (YAML-safe)."""
+    """numpy scalars/arrays -> Python numbers/lists (YAML-safe), recursively through dicts."""
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, (np.ndarray, list, tuple)):
         return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
     return value
+
+
+def _sensors(value, base_dir):
+    """A model file's ``sensors``: a mapping, or a ROS params file read for the sensor nodes."""
+    if value is None or isinstance(value, dict):
+        return value
+    if not isinstance(value, str):
+        raise ParameterError('sensors', value, 'a mapping {encoders|torque_meters|accelerometer: {...}} or the '
+                             'path of a ROS params file such as ../bench.yaml')
+    path = os.path.normpath(os.path.join(base_dir, value))
+    if not os.path.isfile(path):
+        raise ParameterError('sensors', value, 'the path of an existing ROS params file relative to the model '
+                             'file (no file at {})'.format(path))
+    return {node: {k: v for k, v in node_parameters(path, node).items() if k in _chain_keys(node)}
+            for node in SENSOR_NODES}
+
+
+def _chain_keys(node):
+    return MeasurementChain.from_mapping({}).node(node).keys()
 
 
 def _positive(name, value, unit_hint):

@@ -142,7 +142,8 @@ class TorqueMeterModel:
     """Input and output torque-speed meters (strain-gauge rotary torque sensors with speed pickup).
 
     Torque channel: true shaft torque through a first-order low-pass (the
-    sensor's signal conditioner bandwidth), plus zero offset and white noise.
+    sensor's signal conditioner bandwidth), times the gain (span) error, plus
+    zero offset and white noise: ``T_meas = gain * lowpass(T) + offset + noise``.
     Speed channel: shaft speed through a first-order low-pass (the pickup's
     frequency-to-voltage conversion), rounded to the display resolution.
 
@@ -156,6 +157,8 @@ class TorqueMeterModel:
         White noise standard deviation per sample.
     input_offset_n_m, output_offset_n_m : float
         Zero offset.
+    input_gain, output_gain : float
+        Span: measured / true torque (1 = calibrated meter).
     speed_bandwidth_hz : float
         -3 dB frequency of the speed channels.
     speed_resolution_rpm : float
@@ -167,11 +170,13 @@ class TorqueMeterModel:
     CHANNELS = ('input_torque[N*m]', 'output_torque[N*m]', 'input_speed[rpm]', 'output_speed[rpm]')
     SOURCES = ('input_torque[N*m]', 'output_torque[N*m]', 'pinion_speed[rad/s]', 'wheel_speed[rad/s]')
     KEYS = ('input_bandwidth_hz', 'output_bandwidth_hz', 'input_noise_std_n_m', 'output_noise_std_n_m',
-            'input_offset_n_m', 'output_offset_n_m', 'speed_bandwidth_hz', 'speed_resolution_rpm', 'seed')
+            'input_offset_n_m', 'output_offset_n_m', 'input_gain', 'output_gain', 'speed_bandwidth_hz',
+            'speed_resolution_rpm', 'seed')
 
     def __init__(self, sample_rate_hz=50_000, input_bandwidth_hz=500.0, output_bandwidth_hz=500.0,
                  input_noise_std_n_m=0.005, output_noise_std_n_m=0.01, input_offset_n_m=0.01,
-                 output_offset_n_m=-0.02, speed_bandwidth_hz=100.0, speed_resolution_rpm=0.1, seed=1):
+                 output_offset_n_m=-0.02, input_gain=1.0, output_gain=1.0, speed_bandwidth_hz=100.0,
+                 speed_resolution_rpm=0.1, seed=1):
         nyquist = 0.5 * _check('sample_rate_hz', sample_rate_hz, 1.0, 1e7, 'Hz')
         for name, value in (('input_bandwidth_hz', input_bandwidth_hz),
                             ('output_bandwidth_hz', output_bandwidth_hz),
@@ -181,9 +186,12 @@ class TorqueMeterModel:
         _check('output_noise_std_n_m', output_noise_std_n_m, 0.0, 100.0, 'N m')
         _check('input_offset_n_m', input_offset_n_m, -100.0, 100.0, 'N m')
         _check('output_offset_n_m', output_offset_n_m, -100.0, 100.0, 'N m')
+        _check('input_gain', input_gain, 0.5, 2.0, '- (measured / true torque)')
+        _check('output_gain', output_gain, 0.5, 2.0, '- (measured / true torque)')
         _check('speed_resolution_rpm', speed_resolution_rpm, 0.0, 100.0, 'rpm (0 = no rounding)')
         self.noise_std_n_m = np.array([input_noise_std_n_m, output_noise_std_n_m], dtype=float)
         self.offset_n_m = np.array([input_offset_n_m, output_offset_n_m], dtype=float)
+        self.gain = np.array([input_gain, output_gain], dtype=float)
         self.speed_resolution_rpm = float(speed_resolution_rpm)
         self._torque_filters = [_FirstOrderLowPass(f, sample_rate_hz)
                                 for f in (input_bandwidth_hz, output_bandwidth_hz)]
@@ -199,7 +207,7 @@ class TorqueMeterModel:
         """Measured block (n, 4) in ``CHANNELS`` order from a plant block."""
         src = np.stack([_column(channels, data, c) for c in self.SOURCES], axis=1)
         torque = np.concatenate([f(src[:, i:i + 1]) for i, f in enumerate(self._torque_filters)], axis=1)
-        torque += self.offset_n_m + self.rng.standard_normal((len(src), 2)) * self.noise_std_n_m
+        torque = torque * self.gain + self.offset_n_m + self.rng.standard_normal((len(src), 2)) * self.noise_std_n_m
         speed = self._speed_filter(src[:, 2:4]) * _RAD_S_TO_RPM
         if self.speed_resolution_rpm > 0.0:
             speed = np.round(speed / self.speed_resolution_rpm) * self.speed_resolution_rpm

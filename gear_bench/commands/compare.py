@@ -16,12 +16,12 @@ import sys
 import numpy as np
 import yaml
 
-from gear_bench.bag_reader import BagError, load_measurement
+from gear_bench.analysis_inputs import InputError, load_inputs
 from gear_model import analysis as an
-from gear_model.compare import DTE_MESH_HARMONICS, compare_history, default_model_path
+from gear_model.compare import compare_history
 from gear_model.geometry import GearGeometry
-from gear_model.model import GearPairModel
 from gear_model.parameters import ParameterError
+from gear_model.signature import DTE_MESH_HARMONICS
 
 
 def add_arguments(p):
@@ -60,12 +60,15 @@ def parse_add(spec):
     return name, params
 
 
-def _history_rows(history):
+def history_rows(history):
+    """JSON rows of a compare history: the errors after each step."""
     return [{'step': label, 'effects': list(r.effects), 'dte_rms_error_m': r.dte_rms_error_m,
-             'max_dte_error_pct': r.max_dte_error_pct,
-             'accel_rms_error_m_s2': float(np.sqrt(np.mean([c.metrics['accel_rms_error_m_s2'] ** 2
-                                                             for c in r.conditions])))}
+             'max_dte_error_pct': r.max_dte_error_pct, 'accel_rms_error_m_s2': r.accel_rms_error_m_s2}
             for label, r in history]
+
+
+def _pct(value, width):
+    return '%*s' % (width, 'n/a') if value is None else '%+*.1f' % (width, value)
 
 
 def _table(doc):
@@ -74,10 +77,12 @@ def _table(doc):
             'err [%]', 'accel RMS err [m/s^2]')
     lines.append('%-20s %15s %10s %10s %16s %10s %8s %21s' % head)
     for c in doc['conditions']:
-        lines.append('%-20s %15.3e %10.3e %10.2e %16.4e %10.4e %+8.1f %21.3e' % (
+        maxes = ['%16s' % 'n/a', '%10s' % 'n/a'] if c['max_dte_measured_m'] is None else [
+            '%16.4e' % c['max_dte_measured_m'], '%10.4e' % c['max_dte_model_m']]
+        lines.append('%-20s %15.3e %10.3e %10.2e %s %s %s %21.3e' % (
             '%.0f rpm %.2f N m' % (c['pinion_speed_rpm'], c['input_torque_nm']), c['dte_rms_error_m'],
-            c['dte_rms_measured_m'], c['floor_dte_residual_rms_m'], c['max_dte_measured_m'],
-            c['max_dte_model_m'], c['max_dte_error_pct'], c['accel_rms_error_m_s2']))
+            c['dte_rms_measured_m'], c['floor_dte_residual_rms_m'], maxes[0], maxes[1],
+            _pct(c['max_dte_error_pct'], 8), c['accel_rms_error_m_s2']))
     for c in doc['conditions']:
         top = sorted(c['orders'], key=lambda o: -o['residual_energy_fraction'])[:5]
         lines.append('  %.0f rpm %.2f N m largest residual orders: %s' % (
@@ -89,17 +94,21 @@ def _table(doc):
         lines.append('history:')
         lines.append('  %-28s %18s %18s' % ('step', 'DTE RMS error [m]', 'max-DTE error [%]'))
         for h in doc['history']:
-            lines.append('  %-28s %18.3e %18.1f' % (h['step'], h['dte_rms_error_m'], h['max_dte_error_pct']))
+            lines.append('  %-28s %18.3e %18s' % (h['step'], h['dte_rms_error_m'], _pct(h['max_dte_error_pct'], 18)))
     lines += ['warning: ' + w for w in doc['warnings']]
     return '\n'.join(lines)
+
+
+def _cell(value, fmt):
+    return 'n/a' if value is None else fmt % value
 
 
 def write_report(directory, history, measurement, doc, model):
     """Write ``report.md`` and its PNGs into ``directory``.
 
     Plots per condition: DTE overlay (TSA per shaft), DTE and acceleration
-    spectra on a mesh-order axis, residual spectrum with its orders labelled,
-    residual vs pinion and wheel angle; and the error history.
+    order spectra on a mesh-order axis, residual spectrum with its orders
+    labelled, residual vs pinion and wheel angle; and the error history.
     """
     import matplotlib
     matplotlib.use('Agg')
@@ -109,17 +118,18 @@ def write_report(directory, history, measurement, doc, model):
     final = history[-1][1]
     first = history[0][1]
     g = GearGeometry.from_parameters(model.params)
-    md = ['# gear-bench compare', '', 'Bag `%s`, model `%s`, effects: %s.' % (
-        doc['bag'], doc['model'], ', '.join(doc['effects'])), '',
-        'DTE figures are angle-domain (per-shaft TSA, 4 mesh harmonics), model signals through the bench '
-        'sensor models (docs/analysis.md).', '',
+    md = ['# gear-bench compare', '', 'Bag `%s`, model `%s`, effects: %s; measurement chain: %s.' % (
+        doc['bag'], doc['model'], ', '.join(doc['effects']), doc['chain']), '',
+        'DTE figures are angle-domain (per-shaft TSA, %d mesh harmonics, mean removed), the model replayed '
+        'locked to the encoders and seen through the chain, its mesh phase fitted (docs/analysis.md).'
+        % DTE_MESH_HARMONICS, '',
         '| condition | DTE RMS error [m] | measured [m] | floor [m] | max DTE measured [m] | model [m] | '
         'error [%] | accel RMS error [m/s^2] |', '|---|---|---|---|---|---|---|---|']
     for c in doc['conditions']:
-        md.append('| %.0f rpm, %.2f N m | %.3e | %.3e | %.2e | %.4e | %.4e | %+.1f | %.3e |' % (
+        md.append('| %.0f rpm, %.2f N m | %.3e | %.3e | %.2e | %s | %s | %s | %.3e |' % (
             c['pinion_speed_rpm'], c['input_torque_nm'], c['dte_rms_error_m'], c['dte_rms_measured_m'],
-            c['floor_dte_residual_rms_m'], c['max_dte_measured_m'], c['max_dte_model_m'],
-            c['max_dte_error_pct'], c['accel_rms_error_m_s2']))
+            c['floor_dte_residual_rms_m'], _cell(c['max_dte_measured_m'], '%.4e'), _cell(c['max_dte_model_m'], '%.4e'),
+            _cell(c['max_dte_error_pct'], '%+.1f'), c['accel_rms_error_m_s2']))
     md += ['', '## In words', ''] + ['- ' + w for w in doc['words']]
     for i, (c0, c) in enumerate(zip(first.conditions, final.conditions)):
         tag = 'c%d' % i
@@ -130,40 +140,32 @@ def write_report(directory, history, measurement, doc, model):
             md.append('| %s | %s | %.3e | %.3e | %.3e | %.1f %% |' % (
                 o['label'], o['kind'], o['measured_m'], o['model_m'], o['residual_m'],
                 100 * o['residual_energy_fraction']))
-        phi1 = np.degrees(c.measured.dte.pinion.angle_rad)
-        phi2 = np.degrees(c.measured.dte.wheel.angle_rad)
+        angle = {shaft: np.degrees(np.arange(c.measured_tsa['dte', shaft].size) * 2 * np.pi
+                                   / c.measured_tsa['dte', shaft].size) for shaft in ('pinion', 'wheel')}
         fig, ax = plt.subplots(2, 1, figsize=(9, 6))
-        for a, phi, shaft in ((ax[0], phi1, 'pinion'), (ax[1], phi2, 'wheel')):
-            a.plot(phi, getattr(c.measured.dte, shaft).mean, 'k', label='measured')
+        for a, shaft in zip(ax, ('pinion', 'wheel')):
+            a.plot(angle[shaft], c.measured_tsa['dte', shaft], 'k', label='measured')
             if c0 is not c:
-                a.plot(phi, getattr(c0.model.dte, shaft).mean, 'C1', lw=0.8, label=history[0][0])
-            a.plot(phi, getattr(c.model.dte, shaft).mean, 'C0', lw=0.8, label=history[-1][0])
+                a.plot(angle[shaft], c0.model_tsa['dte', shaft], 'C1', lw=0.8, label=history[0][0])
+            a.plot(angle[shaft], c.model_tsa['dte', shaft], 'C0', lw=0.8, label=history[-1][0])
             a.set_xlabel('%s angle [deg]' % shaft)
             a.set_ylabel('DTE %s TSA [m]' % shaft)
             a.legend(loc='upper right', fontsize=8)
         fig.tight_layout()
-        _save(fig, directory, '%s_dte_overlay.png' % tag, md, 'DTE overlay (TSA per shaft)')
+        _save(fig, directory, '%s_dte_overlay.png' % tag, md, 'DTE overlay (TSA per shaft, mean removed)')
 
         fig, ax = plt.subplots(2, 1, figsize=(9, 6))
-        orders = np.arange(c.measured.dte.pinion_orders.size) / g.z1
-        ax[0].semilogy(orders, np.abs(c.measured.dte.pinion_orders) + 1e-12, 'k', label='measured')
-        ax[0].semilogy(orders, np.abs(c.model.dte.pinion_orders) + 1e-12, 'C0', lw=0.8, label='model')
-        ax[0].set_xlim(0, DTE_MESH_HARMONICS + 0.5)
-        ax[0].set_xlabel('mesh order [-] (pinion order / %d)' % g.z1)
-        ax[0].set_ylabel('DTE amplitude [m]')
-        ax[0].legend(fontsize=8)
-        sl = measurement.segment_slice(c.segment)
-        fm = c.segment.pinion_speed_rpm / 60.0 * g.z1
-        for x, style, label in ((measurement.accel_loa_m_s2[sl], 'k', 'measured'),
-                                (c.replay.accel_loa_m_s2, 'C0', 'model')):
-            f, amp = an.amplitude_spectrum(x - x.mean(), measurement.sample_rate_hz)
-            sel = f <= 15 * fm
-            ax[1].semilogy(f[sel] / fm, amp[sel] + 1e-12, style, lw=0.8, label=label)
-        ax[1].set_xlabel('mesh order [-] (f / %.1f Hz)' % fm)
-        ax[1].set_ylabel('accel LOA amplitude [m/s^2]')
-        ax[1].legend(fontsize=8)
+        for a, signal, unit in ((ax[0], 'dte', 'm'), (ax[1], 'accel', 'm/s^2')):
+            rows = c.orders if signal == 'dte' else c.accel_orders
+            suffix = 'm' if signal == 'dte' else 'm_s2'
+            for key, style, label in (('measured_' + suffix, 'ko', 'measured'), ('model_' + suffix, 'C0.', 'model')):
+                x = [o['order'] / (g.z1 if o['shaft'] == 'pinion' else g.z2) for o in rows]
+                a.semilogy(x, [o[key] + 1e-15 for o in rows], style, ms=3, label=label)
+            a.set_xlabel('mesh order [-] (mesh harmonics, shaft orders and sidebands)')
+            a.set_ylabel('%s amplitude [%s]' % ('DTE' if signal == 'dte' else 'accel LOA', unit))
+            a.legend(fontsize=8)
         fig.tight_layout()
-        _save(fig, directory, '%s_spectra.png' % tag, md, 'Spectra on a mesh-order axis')
+        _save(fig, directory, '%s_spectra.png' % tag, md, 'Order spectra on a mesh-order axis')
 
         fig, ax = plt.subplots(figsize=(9, 3.5))
         bottom = 1e-3 * max(o['residual_m'] for o in c.orders) + 1e-15
@@ -183,8 +185,8 @@ def write_report(directory, history, measurement, doc, model):
         _save(fig, directory, '%s_residual_spectrum.png' % tag, md, 'Residual spectrum, orders labelled')
 
         fig, ax = plt.subplots(2, 1, figsize=(9, 6))
-        for a, phi, shaft, z in ((ax[0], phi1, 'pinion', g.z1), (ax[1], phi2, 'wheel', g.z2)):
-            a.plot(phi, getattr(c.measured.dte, shaft).mean - getattr(c.model.dte, shaft).mean, 'C3')
+        for a, shaft, z in ((ax[0], 'pinion', g.z1), (ax[1], 'wheel', g.z2)):
+            a.plot(angle[shaft], c.measured_tsa['dte', shaft] - c.model_tsa['dte', shaft], 'C3')
             for j in range(z):
                 a.axvline(360.0 * j / z, color='0.85', lw=0.5)
             a.set_xlabel('%s angle [deg] (grey: tooth j enters contact)' % shaft)
@@ -195,8 +197,9 @@ def write_report(directory, history, measurement, doc, model):
            '| step | effects | DTE RMS error [m] | max-DTE error [%] | accel RMS error [m/s^2] |',
            '|---|---|---|---|---|']
     for h in doc['history']:
-        md.append('| %s | %s | %.3e | %.1f | %.3e |' % (h['step'], ', '.join(h['effects']), h['dte_rms_error_m'],
-                                                        h['max_dte_error_pct'], h['accel_rms_error_m_s2']))
+        md.append('| %s | %s | %.3e | %s | %.3e |' % (h['step'], ', '.join(h['effects']), h['dte_rms_error_m'],
+                                                      _cell(h['max_dte_error_pct'], '%.1f'),
+                                                      h['accel_rms_error_m_s2']))
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.semilogy([h['step'] for h in doc['history']], [h['dte_rms_error_m'] for h in doc['history']], 'o-')
     floor = max(c['floor_dte_residual_rms_m'] for c in doc['conditions'])
@@ -220,20 +223,18 @@ def _save(fig, directory, name, md, title):
 
 def run(args):
     try:
-        model_path = args.model or default_model_path()
-        model = GearPairModel.from_yaml(model_path)
+        measurement, model, chain, model_path = load_inputs(args.bag, args.model)
         steps = [parse_add(s) for s in args.add]
         for name, params in steps:       # validate every step before the (long) replays
             model.with_effect(name, **params)
-        measurement = load_measurement(args.bag)
-        history = compare_history(measurement, model, steps)
-    except (BagError, ParameterError, FileNotFoundError, FloatingPointError) as exc:
+        history = compare_history(measurement, model, chain, steps)
+    except (InputError, ParameterError, FloatingPointError) as exc:
         print('gear-bench compare: error: %s' % exc, file=sys.stderr)
         return 2
     final = history[-1][1]
     doc = {'bag': os.path.abspath(args.bag), 'model': os.path.abspath(model_path)}
     doc.update(final.to_json())
-    doc['history'] = _history_rows(history)
+    doc['history'] = history_rows(history)
     if args.report:
         write_report(args.report, history, measurement, doc, model)
     print(json.dumps(doc, indent=2) if args.json else _table(doc))

@@ -4,7 +4,7 @@ Subscribes ``truth/plant`` (shaft torques and speeds), publishes ``daq/torque``
 (block, same t0_ns/seq as the plant block) and ``input_wrench`` /
 ``output_wrench`` (geometry_msgs/WrenchStamped at 50 Hz, ``torque.z`` = mean
 measured torque over the 20 ms window). Physics:
-:class:`gear_model.sensors.TorqueMeterModel` (first-order bandwidth, offset,
+:class:`gear_model.sensors.TorqueMeterModel` (first-order bandwidth, gain, offset,
 seeded white noise, speed resolution).
 """
 import sys
@@ -27,6 +27,10 @@ PARAMETERS = (
               max_value=100.0),
     ParamSpec('output_offset_n_m', -0.02, 'output torque zero offset [N m]', min_value=-100.0,
               max_value=100.0),
+    ParamSpec('input_gain', 1.0, 'input torque span: measured / true [-]', min_value=0.5,
+              max_value=2.0),
+    ParamSpec('output_gain', 1.0, 'output torque span: measured / true [-]', min_value=0.5,
+              max_value=2.0),
     ParamSpec('speed_bandwidth_hz', 100.0, 'speed channels -3 dB frequency [Hz]', min_value=0.01,
               max_value=25_000.0),
     ParamSpec('speed_resolution_rpm', 0.1, 'speed quantization step [rpm], 0 = none', min_value=0.0,

@@ -1,0 +1,58 @@
+"""What compare, calibrate and diagnose read: the bag, the model file and the measurement chain.
+
+The chain is the model file's ``sensors`` (a calibration writes the fitted
+values there), else what the bench recorded in the bag
+(``daq/sensor_parameters``), else the documented defaults with a warning
+(:func:`gear_model.chain.resolve_chain`). Every failure is one line naming
+the file or field and the fix (:class:`InputError`).
+"""
+import os
+
+import yaml
+
+from gear_bench.bag_reader import BagError, load_measurement
+from gear_model.chain import resolve_chain
+from gear_model.compare import default_model_path
+from gear_model.model import GearPairModel
+from gear_model.parameters import ParameterError
+
+__all__ = ['InputError', 'load_model', 'load_inputs']
+
+
+class InputError(ValueError):
+    """A bag or model file the analysis cannot use; the message is the one line to print."""
+
+
+def load_model(model_path=None):
+    """``(GearPairModel, path)`` of a model file (default config/models/paper.yaml)."""
+    path = model_path or default_model_path()
+    try:
+        return GearPairModel.from_yaml(path), path
+    except yaml.YAMLError as exc:
+        raise InputError('model file %s is not valid YAML (%s); fix the file or pass --model '
+                         'config/models/paper.yaml' % (path, str(exc).replace('\n', ' '))) from None
+    except ParameterError as exc:
+        raise InputError('model file %s: %s' % (path, exc)) from None
+    except OSError as exc:
+        raise InputError('model file %s cannot be read (%s); pass --model with an existing file'
+                         % (path, exc.strerror or exc)) from None
+
+
+def load_inputs(bag_path, model_path=None):
+    """``(measurement, model, chain, model_path)`` for an analysis of ``bag_path``.
+
+    The chain's source and any fallback are appended to ``measurement.warnings``.
+    """
+    model, path = load_model(model_path)
+    try:
+        measurement = load_measurement(bag_path)
+    except (BagError, ParameterError) as exc:
+        raise InputError(str(exc)) from None
+    except OSError as exc:
+        raise InputError('bag %s cannot be read (%s)' % (bag_path, exc.strerror or exc)) from None
+    try:
+        chain, warnings = resolve_chain(model.sensors, os.path.abspath(path), measurement.sensor_parameters)
+    except ParameterError as exc:
+        raise InputError('%s: %s' % (bag_path, exc)) from None
+    measurement.warnings.extend(warnings)
+    return measurement, model, chain, path

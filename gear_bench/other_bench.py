@@ -1,0 +1,118 @@
+"""Another bench of the same design: bench values and sensor chain drawn away from the model's.
+
+A diagnosis proven only on bags made by the model that analyses them proves
+nothing (an inverse crime). :func:`draw_bench` draws a bench whose ASSUMED
+values and sensor chain lie anywhere in the ranges a real bench of this
+design may have (docs/diagnosis.md, "Other benches"); :func:`record` runs it
+offline (:func:`gear_bench.synth_bag.synthesize_bag`) with a hidden effect
+and writes a bag. The diagnosis under test never sees the draw: it gets the
+bag, as from a real bench.
+
+Ranges (relative to the nominal values of config/gear_pair.yaml and
+config/bench.yaml):
+
+* shaft radii (gear-body term, Eq. 18) x0.7-1.3, inertias x0.7-1.3,
+  design backlash x0.5-2;
+* damping ratio x0.8-1.25, POM modulus x0.9-1.1 (the paper's values, measured
+  elsewhere);
+* accelerometer path gain x0.1-10 (its transmissibility is known to an
+  order of magnitude at best), mount mode 1.5-10 kHz, damping 0.02-0.1;
+* torque meters: offset +-0.2 N m, span +-2 %, bandwidth 0.5-2 kHz;
+* the drive's speed loop 10-40 Hz;
+* the recording starts from rest (the bench's own recorder) or in steady
+  rolling with the encoders zeroed under load at a random shaft angle and no
+  drive/brake blocks (a DAQ-only recorder started on a running bench).
+"""
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gear_bench.synth_bag import synthesize_bag
+
+__all__ = ['BenchDraw', 'draw_bench', 'record']
+
+
+@dataclass(frozen=True)
+class BenchDraw:
+    """One drawn bench: plant overrides, sensor parameters and how its recordings start."""
+
+    overrides: dict
+    sensor_parameters: dict
+    speed_loop_bandwidth_hz: float
+    start: str
+    seed: int
+    notes: dict = field(default_factory=dict)
+
+    def plant(self, model, effects=None):
+        """The bench's physical pair: ``model`` with the drawn values and ``effects`` hidden in it."""
+        plant = model.with_overrides(self.overrides)
+        for name, params in (effects or {}).items():
+            plant = plant.with_effect(name, **params)
+        return plant
+
+
+def _log_uniform(rng, low, high):
+    return float(math.exp(rng.uniform(math.log(low), math.log(high))))
+
+
+def draw_bench(model, seed, start=None):
+    """Draw a bench around ``model``'s nominal values (ranges in the module docstring).
+
+    Parameters
+    ----------
+    model : GearPairModel
+        The nominal model (its gear-pair values are the centre of the draw).
+    seed : int
+    start : {'rest', 'rolling'}, optional
+        How its recordings start (default: drawn).
+
+    Returns
+    -------
+    BenchDraw
+    """
+    rng = np.random.default_rng(seed)
+    p = model.params
+    pom = p.to_dict()['materials']['pom']
+    modulus = rng.uniform(0.9, 1.1)
+    overrides = {
+        'gear_pair.pinion.shaft_radius_m': p.pinion.shaft_radius_m * rng.uniform(0.7, 1.3),
+        'gear_pair.wheel.shaft_radius_m': p.wheel.shaft_radius_m * rng.uniform(0.7, 1.3),
+        'gear_pair.pinion.moment_of_inertia_kg_m2': p.pinion.moment_of_inertia_kg_m2 * rng.uniform(0.7, 1.3),
+        'gear_pair.wheel.moment_of_inertia_kg_m2': p.wheel.moment_of_inertia_kg_m2 * rng.uniform(0.7, 1.3),
+        'gear_pair.design_backlash_m': p.design_backlash_m * _log_uniform(rng, 0.5, 2.0),
+        'gear_pair.damping_ratio': p.damping_ratio * _log_uniform(rng, 0.8, 1.25),
+        'materials.pom.modulus_at_0c_pa': pom['modulus_at_0c_pa'] * modulus,
+        'materials.pom.modulus_slope_pa_per_k': pom['modulus_slope_pa_per_k'] * modulus,
+    }
+    sensors = {
+        'accelerometer': {'loa_path_gain': 0.1 * _log_uniform(rng, 0.1, 10.0),
+                          'loa_resonance_hz': _log_uniform(rng, 1500.0, 10000.0),
+                          'loa_damping_ratio': rng.uniform(0.02, 0.1)},
+        'torque_meters': {'input_offset_n_m': rng.uniform(-0.2, 0.2), 'output_offset_n_m': rng.uniform(-0.2, 0.2),
+                          'input_gain': rng.uniform(0.98, 1.02), 'output_gain': rng.uniform(0.98, 1.02),
+                          'input_bandwidth_hz': _log_uniform(rng, 500.0, 2000.0),
+                          'output_bandwidth_hz': _log_uniform(rng, 500.0, 2000.0)},
+    }
+    drawn_start = 'rest' if rng.uniform() < 0.5 else 'rolling'
+    return BenchDraw(overrides=overrides, sensor_parameters=sensors,
+                     speed_loop_bandwidth_hz=_log_uniform(rng, 10.0, 40.0),
+                     start=start or drawn_start, seed=int(seed), notes={'pom_modulus_scale': modulus})
+
+
+def record(path, model, draw, operating_points, effects=None, seed=0, start=None,
+           record_sensor_parameters=False, storage='mcap'):
+    """Record a bag on the drawn bench with ``effects`` hidden in its pair.
+
+    ``record_sensor_parameters`` False (default) writes no sensor parameters
+    into the bag, like a recorder of another bench; True writes the drawn
+    ones, like this project's recorder on that bench. A rolling start puts the
+    pinion at a random angle (from ``seed``) when the encoders are zeroed.
+    """
+    start = start or draw.start
+    angle = float(np.random.default_rng(seed + 7919).uniform(0.0, 2.0 * math.pi))
+    return synthesize_bag(path, draw.plant(model, effects), operating_points, storage=storage, seed=seed,
+                          sensor_parameters=draw.sensor_parameters, start=start,
+                          initial_pinion_angle_rad=angle if start == 'rolling' else 0.0,
+                          speed_loop_bandwidth_hz=draw.speed_loop_bandwidth_hz,
+                          record_sensor_parameters=record_sensor_parameters)

@@ -1,0 +1,260 @@
+"""What a bag measured: the DAQ channels on one time base and its steady operating conditions.
+
+:class:`Measurement` holds the measured channels of a bag (never ground
+truth), the operating conditions :func:`find_segments` finds in them
+(plateaus of measured speed and torques), how the encoders were zeroed and
+the sensor parameters the bench recorded. It is the input of
+:mod:`gear_model.compare`, :mod:`gear_model.calibration` and
+:mod:`gear_model.diagnosis`.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gear_model import analysis as an
+from gear_model.parameters import ParameterError
+
+__all__ = ['Segment', 'find_segments', 'Measurement', 'ENCODER_ZERO_AT_REST', 'ENCODER_ZERO_UNDER_LOAD']
+
+#: The encoders were zeroed with the bench at rest and unloaded (this bench: flanks touching):
+#: the measured DTE is relative to the unloaded contact.
+ENCODER_ZERO_AT_REST = 'at_rest'
+#: The recording started on a running, loaded bench: the encoders' zero is an arbitrary shaft
+#: position, so the DTE's mean (and the maximum DTE) and the mesh phase are not known.
+ENCODER_ZERO_UNDER_LOAD = 'under_load'
+#: Below these the first 10 ms count as "at rest": input speed [rpm], torques [N m].
+_REST_SPEED_RPM = 1.0
+_REST_TORQUE_NM = 0.5
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One steady operating condition of a measurement.
+
+    Attributes
+    ----------
+    start_s, stop_s : float
+        Span in the measurement's time base [s].
+    pinion_speed_rpm, input_torque_nm, output_torque_nm : float
+        Means of the measured input speed and shaft torques over the span.
+    """
+
+    start_s: float
+    stop_s: float
+    pinion_speed_rpm: float
+    input_torque_nm: float
+    output_torque_nm: float
+
+    @property
+    def label(self):
+        return '%.0f rpm, %.2f N m' % (self.pinion_speed_rpm, self.input_torque_nm)
+
+
+def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, output_speed_rpm,
+                  min_wheel_revolutions=3.0, settle_s=0.3, window_s=0.05, gap_times_s=()):
+    """Steady plateaus of measured speed and torques.
+
+    Consecutive ``window_s`` windows whose mean speed and torques stay within
+    a tolerance of the plateau's running mean (speed: 3 rpm or 1 %; torques:
+    0.25 N m or 5 %) form a plateau; ramps and load steps break it, so do the
+    times in ``gap_times_s`` (dropped blocks). The first ``settle_s`` and
+    trailing windows off the plateau's median by more than a quarter of the
+    tolerance (the next step's onset) are dropped; plateaus shorter than
+    ``min_wheel_revolutions`` or slower than 30 rpm are not conditions.
+
+    Parameters
+    ----------
+    time_s, input_speed_rpm, input_torque_nm, output_torque_nm, output_speed_rpm : array_like
+        Measured channels on one time base [s, rpm, N m, N m, rpm].
+    min_wheel_revolutions, settle_s, window_s : float
+    gap_times_s : sequence of float
+        Times [s] where the record has a gap.
+
+    Returns
+    -------
+    list of Segment
+    """
+    t = an._finite_1d('time_s', time_s)
+    cols = [an._finite_1d(n, v) for n, v in (('input_speed_rpm', input_speed_rpm),
+                                              ('input_torque_nm', input_torque_nm),
+                                              ('output_torque_nm', output_torque_nm),
+                                              ('output_speed_rpm', output_speed_rpm))]
+    an._same_length('time_s and the channels', [t] + cols)
+    fs = 1.0 / np.median(np.diff(t))
+    w = max(1, int(round(window_s * fs)))
+    nwin = t.size // w
+    if nwin < 1:
+        return []
+    means = np.array([c[:nwin * w].reshape(nwin, w).mean(axis=1) for c in cols]).T
+    starts = t[:nwin * w:w]
+    gaps = np.sort(np.asarray(gap_times_s, dtype=float))
+
+    def steady(j, ref, scale):
+        return (abs(means[j, 0] - ref[0]) <= scale * max(3.0, 0.01 * abs(ref[0]))
+                and all(abs(means[j, i] - ref[i]) <= scale * max(0.25, 0.05 * abs(ref[i])) for i in (1, 2)))
+
+    runs, cur = [], [0]
+    for j in range(1, nwin):
+        if steady(j, means[cur].mean(axis=0), 1.0) and \
+                not np.any((gaps > starts[cur[0]]) & (gaps <= starts[j] + window_s)):
+            cur.append(j)
+        else:
+            runs.append(cur)
+            cur = [j]
+    runs.append(cur)
+    skip = int(round(settle_s / window_s))
+    out = []
+    for run in runs:
+        body = run[skip:]             # the first settle_s: the drive and brake still settle
+        if len(body) < 2:
+            continue
+        ref = np.median(means[body], axis=0)
+        while len(body) > 2 and not steady(body[-1], ref, 0.25):
+            body.pop()                # the onset of the next step already drifts
+        start, stop = starts[body[0]], starts[body[-1]] + w / fs
+        sel = (t >= start) & (t < stop)
+        speed, tin, tout, wheel_rpm = (c[sel].mean() for c in cols)
+        if speed < 30.0 or (stop - start) * wheel_rpm / 60.0 < min_wheel_revolutions:
+            continue
+        out.append(Segment(float(start), float(stop), float(speed), float(tin), float(tout)))
+    return out
+
+
+def _counts_per_rev(counts, angle_rad):
+    i = np.flatnonzero(np.abs(counts) >= 1000)
+    if not i.size:
+        return an.ENCODER_COUNTS_PER_REV
+    return int(round(2 * np.pi * counts[i[0]] / angle_rad[i[0]]))
+
+
+@dataclass
+class Measurement:
+    """Measured DAQ channels of a bag on the encoders' time base.
+
+    Attributes
+    ----------
+    time_s : ndarray
+        Sample times from the first encoder sample [s] (exact, from block labels).
+    t0_ns : int
+        Acquisition time of the first sample [ns].
+    sample_rate_hz : float
+    pinion_angle_rad, wheel_angle_rad : ndarray
+        Quantized encoder angles [rad].
+    input_torque_nm, output_torque_nm, input_speed_rpm, output_speed_rpm : ndarray
+        Torque-speed meters.
+    accel_loa_m_s2 : ndarray
+        Accelerometer along the line of action [m/s^2].
+    counts_per_rev : int
+        Encoder counts per revolution (from counts vs angle channels).
+    segments : list of Segment
+    warnings : list of str
+    gap_times_s : list of float
+    encoder_zero : str
+        :data:`ENCODER_ZERO_AT_REST` or :data:`ENCODER_ZERO_UNDER_LOAD`, from
+        the first 10 ms (speed below 1 rpm and torques below 0.5 N m: at rest).
+    sensor_parameters : dict
+        ``{node: {parameter: value}}`` the bench recorded on
+        ``daq/sensor_parameters`` (empty if the bag has none).
+    """
+
+    time_s: np.ndarray
+    t0_ns: int
+    sample_rate_hz: float
+    pinion_angle_rad: np.ndarray
+    wheel_angle_rad: np.ndarray
+    input_torque_nm: np.ndarray
+    output_torque_nm: np.ndarray
+    input_speed_rpm: np.ndarray
+    output_speed_rpm: np.ndarray
+    accel_loa_m_s2: np.ndarray
+    counts_per_rev: int = an.ENCODER_COUNTS_PER_REV
+    segments: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    gap_times_s: list = field(default_factory=list)
+    encoder_zero: str = ENCODER_ZERO_AT_REST
+    sensor_parameters: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_bag(cls, bag, **segment_options):
+        """From :class:`gear_bench.bag_reader.BagData` (measured topics only).
+
+        Torque and accelerometer samples are matched to the encoder samples by
+        their exact times (one DAQ); a topic on another time base is
+        interpolated onto the encoder times, with a warning.
+        """
+        enc = bag.measured('daq/encoders')
+        warnings = list(bag.warnings)
+        t_ns = enc.time_ns
+        keep = np.ones(t_ns.size, dtype=bool)
+        others = {}
+        for rel in ('daq/torque', 'daq/accel'):
+            ts = bag.measured(rel)
+            common, ie, io = np.intersect1d(t_ns, ts.time_ns, assume_unique=True, return_indices=True)
+            if common.size >= 0.5 * t_ns.size:
+                mask = np.zeros(t_ns.size, dtype=bool)
+                mask[ie] = True
+                keep &= mask
+                others[rel] = (ts, ie, io)
+            else:
+                warnings.append('%s is not sampled with the encoders (%d of %d sample times shared): '
+                                'interpolated onto the encoder times' % (ts.topic, common.size, t_ns.size))
+                others[rel] = (ts, None, None)
+        if keep.sum() < t_ns.size:
+            warnings.append('%d encoder samples without torque/accel samples at the same time were left out'
+                            % (t_ns.size - keep.sum()))
+
+        def column(rel, name):
+            ts, ie, io = others[rel]
+            if ie is None:
+                return np.interp(t_ns[keep], ts.time_ns, ts.channel(name))
+            full = np.empty(t_ns.size)
+            full[ie] = ts.channel(name)[io]
+            return full[keep]
+
+        t_ns = t_ns[keep]
+        time_s = (t_ns - t_ns[0]) * 1e-9
+        gap_times = sorted({(ts.time_ns[i] - t_ns[0]) * 1e-9 for ts in (enc,) + tuple(o[0] for o in others.values())
+                            for i, _ in ts.gaps})
+        m = cls(time_s=time_s, t0_ns=int(t_ns[0]), sample_rate_hz=float(enc.fs_hz),
+                pinion_angle_rad=enc.channel('pinion_angle')[keep],
+                wheel_angle_rad=enc.channel('wheel_angle')[keep],
+                input_torque_nm=column('daq/torque', 'input_torque'),
+                output_torque_nm=column('daq/torque', 'output_torque'),
+                input_speed_rpm=column('daq/torque', 'input_speed'),
+                output_speed_rpm=column('daq/torque', 'output_speed'),
+                accel_loa_m_s2=column('daq/accel', 'accel_loa'),
+                counts_per_rev=_counts_per_rev(enc.channel('pinion_counts')[keep],
+                                               enc.channel('pinion_angle')[keep]),
+                warnings=warnings, gap_times_s=gap_times,
+                sensor_parameters=dict(bag.sensor_parameters))
+        m.encoder_zero = _encoder_zero(m)
+        m.segments = find_segments(m.time_s, m.input_speed_rpm, m.input_torque_nm, m.output_torque_nm,
+                                   m.output_speed_rpm, gap_times_s=gap_times, **segment_options)
+        if not m.segments:
+            m.warnings.append('no steady operating condition of >= 3 wheel revolutions found: '
+                              'record longer at constant speed and load')
+        return m
+
+    @property
+    def dte_mean_known(self):
+        """True when the encoders were zeroed at rest, so the DTE's mean (max DTE) is measured."""
+        return self.encoder_zero == ENCODER_ZERO_AT_REST
+
+    def segment_slice(self, segment):
+        """Sample slice of ``segment`` in this measurement's arrays."""
+        lo, hi = np.searchsorted(self.time_s, [segment.start_s, segment.stop_s])
+        if hi - lo < 2:
+            raise ParameterError('segment', segment, 'a span inside the measurement (%.3f .. %.3f s)'
+                                 % (self.time_s[0], self.time_s[-1]))
+        return slice(int(lo), int(hi))
+
+
+
+
+def _encoder_zero(m):
+    """How the encoders were zeroed: at rest if the first 10 ms are at rest and unloaded."""
+    n = max(1, int(round(0.01 * m.sample_rate_hz)))
+    at_rest = (np.max(np.abs(m.input_speed_rpm[:n])) < _REST_SPEED_RPM
+               and np.max(np.abs(m.input_torque_nm[:n])) < _REST_TORQUE_NM
+               and np.max(np.abs(m.output_torque_nm[:n])) < _REST_TORQUE_NM)
+    return ENCODER_ZERO_AT_REST if at_rest else ENCODER_ZERO_UNDER_LOAD

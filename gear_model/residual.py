@@ -1,0 +1,456 @@
+"""Model vs measurement in the order domain: the whitened residual, per-bag nuisance profiled.
+
+The third step of a comparison. For each condition, the measured signature
+``X`` (:mod:`gear_model.signature`) and the model's ``P`` (a replay's
+signature) give one complex residual per order::
+
+    r_n = X_n - exp(i phi_n) P_n                    DTE
+    r_n = X_n - a exp(i phi_n) H(f_n) P_n           acceleration
+
+``H`` is the measurement chain's accelerometer path (gain, mount mode),
+``phi_n = n s`` for pinion orders and ``phi_m = m (s z1/z2 + Delta)`` for
+wheel orders, with ``Delta = (mean measured DTE - mean model DTE) / rb2``
+(the replay holds the pinion on the encoder angle; the wheel follows through
+the mesh, so its frame is off by the DTE's offset).
+
+Two nuisances every bag has are profiled out at each evaluation (the caller
+never fits them):
+
+* ``s``, the **mesh phase** of the encoders' zero: where the teeth were
+  when the encoders were zeroed is not known (a recording started under
+  load, another bench's zero), so the model's mesh pattern may sit anywhere
+  within one pinion tooth pitch of the measured one; one ``s`` per bag, on
+  ``[-pi/z1, pi/z1)`` (a grid, then a bounded scalar search).
+* ``a``, the accelerometer path gain relative to the chain's, with a
+  Gaussian prior ``(1, accel_gain_sd)``: closed form for each ``s``
+  (``accel_gain_sd = 0`` keeps the chain's gain).
+
+Each complex residual is divided by its standard deviation
+``sigma_n^2 = noise_n + (tau |P0_n|)^2`` (measured noise,
+:func:`gear_model.signature.noise_floor`, and the model's tolerance ``tau``
+relative to the *base* model's DTE ``P0``, or to the measured acceleration
+(whose path gain is known only after a calibration), fixed for a problem so
+that every candidate is weighed alike); real and imaginary parts become two
+entries of the residual vector. A torque-balance entry per condition adds
+``(L_measured - L_model) / sigma_T``, ``L`` the input torque minus the output
+torque referred to the input (friction loss). When the model is right,
+``sum(r^2)`` is a chi-square with ``dof = len(r)`` degrees of freedom.
+"""
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from gear_model.geometry import GearGeometry
+from gear_model.parameters import ParameterError
+from gear_model.replay import replay
+from gear_model.signature import BLOCKS, measured_signature, model_signature, noise_floor, quantization_floor
+
+__all__ = ['ConditionTarget', 'Evaluation', 'Residual', 'Comparison', 'loss_torque_sd_nm', 'PHASE_GRID_POINTS',
+           'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM']
+
+#: Points of the mesh-phase grid over one pinion tooth pitch (before the scalar search).
+PHASE_GRID_POINTS = 48
+
+
+@dataclass(frozen=True)
+class ConditionTarget:
+    """What one condition (or a window of it) measured: signature, noise, torques.
+
+    Attributes
+    ----------
+    segment : gear_model.measurement.Segment
+        The span compared.
+    measured : gear_model.signature.Signature
+    noise : dict
+        (signal, shaft) -> noise variance per order of ``measured`` (the larger
+        of the measured noise and the encoders' counting error).
+    input_torque_nm, output_torque_nm : float
+        Means of the measured (raw) torque channels over the span [N m].
+    torque_sd_nm : float
+        Standard deviation of the loss torque from the torque meters' calibration [N m].
+    """
+
+    segment: object
+    measured: object
+    noise: dict
+    input_torque_nm: float
+    output_torque_nm: float
+    torque_sd_nm: float
+
+    def loss_torque_nm(self, chain, z1, z2):
+        """Measured loss: chain-corrected input torque minus output torque x z1/z2 [N m]."""
+        t_in, t_out = chain.true_torques(self.input_torque_nm, self.output_torque_nm)
+        return float(t_in - t_out * z1 / z2)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """A model's residual against the measurement, nuisances profiled.
+
+    Attributes
+    ----------
+    vector : ndarray
+        Whitened residual (real, imaginary parts per order; torque entries last).
+    chi2 : float
+        ``sum(vector**2)``.
+    dof : int
+        ``len(vector)``.
+    chi2_blocks : dict
+        ``(condition index, signal, shaft)`` and ``(condition index, 'torque', '')`` -> chi-square part.
+    mesh_phase_rad : float
+        Profiled mesh phase ``s`` [rad of pinion angle].
+    accel_gain_scale : float
+        Profiled accelerometer gain relative to the chain's [-].
+    accel_gain_scale_sd : float
+        Its 1-sigma (curvature of the chi-square) [-].
+    aligned : tuple of dict
+        Per condition, ``(signal, shaft)`` -> the model's spectrum as compared
+        (phase, path and gain applied).
+    residual : tuple of dict
+        Per condition, ``(signal, shaft)`` -> complex residual ``X - aligned``.
+    loss_torque_nm : tuple
+        Model loss torque per condition [N m].
+    dof_blocks : dict
+        Degrees of freedom of each part of ``chi2_blocks``.
+    """
+
+    vector: np.ndarray
+    chi2: float
+    dof: int
+    chi2_blocks: dict
+    mesh_phase_rad: float
+    accel_gain_scale: float
+    accel_gain_scale_sd: float
+    aligned: tuple
+    residual: tuple
+    loss_torque_nm: tuple
+    dof_blocks: dict
+
+    @property
+    def ratio(self):
+        """Whitened residual RMS relative to the floor (1 = at the floor)."""
+        return math.sqrt(self.chi2 / self.dof)
+
+    def rms_error(self, signal, index):
+        """Synchronous RMS of the residual of ``signal`` in condition ``index`` (both shafts)."""
+        r = self.residual[index]
+        return math.sqrt(0.5 * sum(float(np.sum(np.abs(r[signal, s]) ** 2)) for s in ('pinion', 'wheel')))
+
+    def chi2_of(self, index=None, signal=None):
+        """Chi-square part of one condition and/or signal ('dte', 'accel', 'torque')."""
+        return float(sum(v for (i, sig, _), v in self.chi2_blocks.items()
+                         if (index is None or i == index) and (signal is None or sig == signal)))
+
+    def dof_of(self, index=None, signal=None):
+        """Degrees of freedom of the same selection as :meth:`chi2_of`."""
+        return int(sum(n for (i, sig, _), n in self.dof_blocks.items()
+                       if (index is None or i == index) and (signal is None or sig == signal)))
+
+
+class Residual:
+    """Whitened residual of model signatures against a set of measured conditions.
+
+    Parameters
+    ----------
+    targets : sequence of ConditionTarget
+    geometry : gear_model.geometry.GearGeometry
+    chain : gear_model.chain.MeasurementChain
+        The base chain (sets the tolerance weights of the acceleration).
+    sample_rate_hz : float
+    base : sequence of (Signature, float)
+        The base model's signature and mean DTE per condition (sets the
+        tolerance weights, fixed for the problem).
+    tolerance : dict
+        ``{'dte': tau, 'accel': tau}``: the model's relative uncertainty.
+    accel_gain_sd : float
+        Prior standard deviation of the profiled accelerometer gain scale (0: not profiled).
+    """
+
+    def __init__(self, targets, geometry, chain, sample_rate_hz, base, tolerance, accel_gain_sd):
+        self.targets = tuple(targets)
+        self.geometry = geometry
+        self.chain = chain
+        self.sample_rate_hz = float(sample_rate_hz)
+        self.tolerance = dict(tolerance)
+        self.accel_gain_sd = float(accel_gain_sd)
+        z1, z2 = geometry.z1, geometry.z2
+        half_pitch = math.pi / z1
+        self._grid = np.linspace(-half_pitch, half_pitch, PHASE_GRID_POINTS, endpoint=False)
+        self._bounds = (-half_pitch, half_pitch)
+        self.weights, self._orders = [], []
+        for i, (t, (sig0, _)) in enumerate(zip(self.targets, base)):
+            weight = {}
+            for signal, shaft in BLOCKS:
+                # the tolerance scales with the base model's DTE, and with the measured acceleration
+                # (the base chain's path gain may be 10x off before a calibration)
+                p0 = np.abs(sig0.spectra[signal, shaft] if signal == 'dte' else t.measured.spectra[signal, shaft])
+                # 2 / sigma^2: the real and the imaginary part each have variance sigma^2 / 2
+                weight[signal, shaft] = 2.0 / (t.noise[signal, shaft] + (self.tolerance[signal] * p0) ** 2)
+            self.weights.append(weight)
+            self._orders.append(t.measured.orders)
+        self._z_ratio = z1 / z2
+
+    def _path(self, chain, index, signal, shaft):
+        f = self.targets[index].measured.frequencies_hz(shaft)
+        return chain.accel_response(f, self.sample_rate_hz) if signal == 'accel' else np.ones(f.size)
+
+    def _phases(self, index, shaft, s, delta):
+        n = self._orders[index][shaft]
+        return np.exp(1j * n * (s if shaft == 'pinion' else s * self._z_ratio + delta))
+
+    def evaluate(self, signatures, dte_means, losses, chain=None):
+        """The residual of a model given its signature, mean DTE and loss torque per condition.
+
+        Parameters
+        ----------
+        signatures : sequence of Signature
+            The model's, one per target (same spans as the measured ones).
+        dte_means : sequence of float
+            The model's mean DTE per condition [m].
+        losses : sequence of float
+            The model's loss torque per condition [N m].
+        chain : MeasurementChain, optional
+            The chain to compare through (default: the base chain).
+
+        Returns
+        -------
+        Evaluation
+        """
+        chain = chain or self.chain
+        rb2 = self.geometry.rb2
+        terms = []
+        for i, (t, sig, mean) in enumerate(zip(self.targets, signatures, dte_means)):
+            delta = (t.measured.dte_mean_m - mean) / rb2
+            for signal, shaft in BLOCKS:
+                x = t.measured.spectra[signal, shaft]
+                p = self._path(chain, i, signal, shaft) * sig.spectra[signal, shaft]
+                terms.append((i, signal, shaft, x, p, self.weights[i][signal, shaft], delta))
+
+        def profile(s):
+            """(chi-square of the spectra at mesh phase s, profiled accel gain scale)."""
+            chi_dte, a_quad, a_lin, x_energy = 0.0, 0.0, 0.0, 0.0
+            for i, signal, shaft, x, p, w, delta in terms:
+                cross = float(np.real(np.sum(w * np.conj(x) * p * self._phases(i, shaft, s, delta))))
+                pp = float(np.sum(w * np.abs(p) ** 2))
+                xx = float(np.sum(w * np.abs(x) ** 2))
+                if signal == 'dte':
+                    chi_dte += xx + pp - 2.0 * cross
+                else:
+                    a_quad += pp
+                    a_lin += cross
+                    x_energy += xx
+            if self.accel_gain_sd > 0.0:
+                prior = 1.0 / self.accel_gain_sd ** 2
+                a = max((a_lin + prior) / (a_quad + prior), 0.0)     # a path gain is never negative
+            else:
+                prior, a = 0.0, 1.0
+            chi_acc = x_energy + a * a * a_quad - 2.0 * a * a_lin + prior * (a - 1.0) ** 2
+            return chi_dte + chi_acc, a, 1.0 / math.sqrt(a_quad + prior) if a_quad + prior > 0 else math.inf
+
+        values = [profile(s)[0] for s in self._grid]
+        best = self._grid[int(np.argmin(values))]
+        step = self._grid[1] - self._grid[0]
+        found = minimize_scalar(lambda s: profile(s)[0], bounds=(best - step, best + step), method='bounded',
+                                options={'xatol': 1e-5})
+        s = float(found.x) if found.fun <= min(values) else float(best)
+        s = (s - self._bounds[0]) % (2 * math.pi / self.geometry.z1) + self._bounds[0]
+        _, a, a_sd = profile(s)
+        parts, chi2_blocks, dof_blocks = [], {}, {}
+        aligned = [dict() for _ in self.targets]
+        residual = [dict() for _ in self.targets]
+        for i, signal, shaft, x, p, w, delta in terms:
+            model = p * self._phases(i, shaft, s, delta) * (a if signal == 'accel' else 1.0)
+            r = x - model
+            aligned[i][signal, shaft] = model
+            residual[i][signal, shaft] = r
+            white = r * np.sqrt(w)
+            vec = np.concatenate([white.real, white.imag])
+            parts.append(vec)
+            chi2_blocks[i, signal, shaft] = float(vec @ vec)
+            dof_blocks[i, signal, shaft] = vec.size
+        for i, (t, loss) in enumerate(zip(self.targets, losses)):
+            r = (t.loss_torque_nm(chain, self.geometry.z1, self.geometry.z2) - loss) / t.torque_sd_nm
+            parts.append(np.array([r]))
+            chi2_blocks[i, 'torque', ''] = r * r
+            dof_blocks[i, 'torque', ''] = 1
+        if self.accel_gain_sd > 0.0:
+            parts.append(np.array([(a - 1.0) / self.accel_gain_sd]))
+        vector = np.concatenate(parts)
+        out = Evaluation(vector=vector, chi2=float(vector @ vector), dof=int(vector.size), chi2_blocks=chi2_blocks,
+                         mesh_phase_rad=s, accel_gain_scale=float(a), accel_gain_scale_sd=float(a_sd),
+                         aligned=tuple(aligned),
+                         residual=tuple(residual), loss_torque_nm=tuple(float(v) for v in losses),
+                         dof_blocks=dof_blocks)
+        return out
+
+
+#: Torque-meter parameters of the chain, in the order of a torque covariance matrix.
+TORQUE_KEYS = ('torque_meters.input_offset_n_m', 'torque_meters.output_offset_n_m',
+               'torque_meters.input_gain', 'torque_meters.output_gain')
+#: Prior standard deviations of the torque-meter parameters when nothing is calibrated
+#: (offset +-0.2 N m and span +-2 % as two sigma, docs/assumptions.md).
+TORQUE_PRIOR_SD = (0.1, 0.1, 0.01, 0.01)
+#: Smallest standard deviation of a measured loss torque (meter drift between runs) [N m].
+MIN_TORQUE_SD_NM = 0.01
+
+
+def loss_torque_sd_nm(chain, covariance, input_torque_nm, output_torque_nm, z1, z2):
+    """Standard deviation of the measured loss torque from the torque meters' uncertainty [N m].
+
+    ``L = (T_in - o_in) / g_in - (T_out - o_out) / g_out * z1 / z2``; ``covariance``
+    of :data:`TORQUE_KEYS` (4 x 4), propagated to first order, with at least
+    ``MIN_TORQUE_SD_NM``.
+    """
+    t = chain.node('torque_meters')
+    ratio = z1 / z2
+    gradient = np.array([-1.0 / t['input_gain'], ratio / t['output_gain'],
+                         -(input_torque_nm - t['input_offset_n_m']) / t['input_gain'] ** 2,
+                         (output_torque_nm - t['output_offset_n_m']) * ratio / t['output_gain'] ** 2])
+    var = float(gradient @ np.asarray(covariance, dtype=float) @ gradient)
+    return math.sqrt(max(var, 0.0) + MIN_TORQUE_SD_NM ** 2)
+
+
+class Comparison:
+    """One measurement against models: its conditions, floors and the residual of any model.
+
+    Built once per measurement and base model: for every condition the
+    measured signature on the whole condition and on a fit window (its first
+    ``window_wheel_revolutions``), the measured noise, and the base model's
+    replay (its prediction sets the tolerance weights; its motion, the
+    encoders' counting error, :func:`gear_model.signature.quantization_floor`).
+    :meth:`evaluate` replays a model (cached) and returns its
+    :class:`Evaluation`.
+
+    Parameters
+    ----------
+    measurement : gear_model.measurement.Measurement
+    model : GearPairModel
+        The base model.
+    chain : gear_model.chain.MeasurementChain
+    tolerance : dict
+        ``{'dte': tau, 'accel': tau}``, the model's relative uncertainty.
+    accel_gain_sd : float
+        Prior sd of the profiled accelerometer gain scale (0: the chain's gain).
+    torque_covariance : array_like, optional
+        4 x 4 covariance of :data:`TORQUE_KEYS` (default: their priors, uncorrelated).
+    window_wheel_revolutions : int
+        Length of the fit windows.
+    """
+
+    def __init__(self, measurement, model, chain, tolerance, accel_gain_sd, torque_covariance=None,
+                 window_wheel_revolutions=6):
+        if not measurement.segments:
+            raise ParameterError('bag segments', 0, 'at least one steady operating condition of >= 3 wheel '
+                                 'revolutions (record longer at constant speed and load)')
+        self.measurement = measurement
+        self.model = model
+        self.chain = chain
+        self.geometry = g = GearGeometry.from_parameters(model.params)
+        self.torque_covariance = (np.diag(np.square(TORQUE_PRIOR_SD)) if torque_covariance is None
+                                  else np.asarray(torque_covariance, dtype=float))
+        self.n_replays = 0
+        self._cache = {}
+        self.spans = {'full': [], 'window': []}
+        targets = {'full': [], 'window': []}
+        for seg in measurement.segments:
+            window = _window_of(seg, window_wheel_revolutions, g.z1, g.z2)
+            full_sig = measured_signature(measurement, measurement.segment_slice(seg), g)
+            noise = noise_floor(measurement, seg, g, full_sig)
+            rep = self._replay(model, chain, seg)
+            for span, part in (('full', seg), ('window', window)):
+                sig = full_sig if part is seg else measured_signature(measurement, measurement.segment_slice(part), g)
+                scale = full_sig.n_revolutions('pinion') / sig.n_revolutions('pinion')
+                counting = quantization_floor(rep, g, measurement.counts_per_rev,
+                                              slice(0, np.searchsorted(rep.time_s, part.stop_s)))
+                variance = {b: np.maximum(noise.variance[b] * scale, counting[b]) for b in noise.variance}
+                sl = measurement.segment_slice(part)
+                t_in, t_out = float(np.mean(measurement.input_torque_nm[sl])), float(np.mean(measurement.output_torque_nm[sl]))
+                sd = loss_torque_sd_nm(chain, self.torque_covariance, t_in, t_out, g.z1, g.z2)
+                targets[span].append(ConditionTarget(part, sig, variance, t_in, t_out, sd))
+                self.spans[span].append(part)
+        self.noise_method = noise.method
+        self.residuals = {}
+        for span in ('full', 'window'):
+            base = [self._signature(model, chain, span, i) for i in range(len(self.spans[span]))]
+            self.residuals[span] = Residual(targets[span], g, chain, measurement.sample_rate_hz,
+                                            [(b[0], b[1]) for b in base], tolerance, accel_gain_sd)
+        self.targets = {span: self.residuals[span].targets for span in self.residuals}
+
+    def _replay(self, model, chain, segment):
+        self.n_replays += 1
+        return replay(model, self.measurement, segment, chain)
+
+    def _signature(self, model, chain, span, index):
+        """(signature, mean DTE, loss torque, angle error) of a model on one span (cached)."""
+        t = chain.node('torque_meters')
+        key = (model, tuple(t[k.split('.')[1]] for k in TORQUE_KEYS), span, index)
+        if key not in self._cache:
+            rep = self._replay(model, chain, self.spans[span][index])
+            sig = model_signature(rep, self.geometry)
+            self._cache[key] = (sig, sig.dte_mean_m, rep.loss_torque_nm, rep.angle_error_rms_rad)
+        return self._cache[key]
+
+    def evaluate(self, model, chain=None, span='full'):
+        """``(Evaluation, details)`` of ``model`` (through ``chain``, default the base chain) on a span.
+
+        ``span``: ``'full'`` (whole conditions) or ``'window'`` (the fit windows);
+        ``details``: per condition ``{'signature': the model's Signature,
+        'angle_error_rms_rad': how far the replay was off the encoder angle}``.
+        Raises ParameterError (from the model) when the model cannot be built
+        at a condition (e.g. a real contact ratio >= 2).
+        """
+        chain = chain or self.chain
+        rows = [self._signature(model, chain, span, i) for i in range(len(self.spans[span]))]
+        out = self.residuals[span].evaluate([r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows], chain)
+        return out, tuple({'signature': r[0], 'angle_error_rms_rad': r[3]} for r in rows)
+
+    def clear_cache(self):
+        """Forget the cached replays (keeps memory bounded in long searches)."""
+        self._cache.clear()
+
+
+def _window_of(segment, wheel_revolutions, z1, z2):
+    """The first ``wheel_revolutions`` (+ half a revolution) of a segment, or the whole segment."""
+    wheel_hz = segment.pinion_speed_rpm / 60.0 * z1 / z2
+    duration_s = (wheel_revolutions + 0.5) / wheel_hz
+    if duration_s >= segment.stop_s - segment.start_s:
+        return segment
+    return replace(segment, stop_s=segment.start_s + duration_s)
+
+
+def order_family(order, z):
+    """Family of a shaft order: 0 for the mesh harmonics ``k z``, else ``|n - k z|`` (shaft order
+    ``m`` and its sidebands ``k fm +- m``)."""
+    return int(abs(order - round(order / z) * z))
+
+
+def family_chi2(evaluation, comparison, span='full'):
+    """Chi-square of the residual per order family, over all conditions and both signals.
+
+    Returns
+    -------
+    list of dict
+        ``{'family': label, 'chi2', 'dof', 'z_score'}`` (``z = (chi2 - dof) / sqrt(2 dof)``),
+        largest ``z`` first; labels ``'mesh harmonics'``, ``'pinion order n'``,
+        ``'wheel order n'``, ``'torque balance'``.
+    """
+    g = comparison.geometry
+    rows = {}
+    residual = comparison.residuals[span]
+    for i, t in enumerate(residual.targets):
+        for signal, shaft in BLOCKS:
+            z = g.z1 if shaft == 'pinion' else g.z2
+            orders = t.measured.orders[shaft]
+            w = residual.weights[i][signal, shaft]
+            chi = np.abs(evaluation.residual[i][signal, shaft]) ** 2 * w
+            for order, value in zip(orders, chi):
+                f = order_family(order, z)
+                label = 'mesh harmonics' if f == 0 else '%s order %d' % (shaft, f)
+                c, n = rows.get(label, (0.0, 0))
+                rows[label] = (c + float(value), n + 2)
+        c, n = rows.get('torque balance', (0.0, 0))
+        rows['torque balance'] = (c + evaluation.chi2_blocks[i, 'torque', ''], n + 1)
+    out = [{'family': k, 'chi2': c, 'dof': n, 'z_score': (c - n) / math.sqrt(2.0 * n)} for k, (c, n) in rows.items()]
+    return sorted(out, key=lambda r: -r['z_score'])

@@ -1,0 +1,261 @@
+"""Angle-domain signatures: per-shaft order spectra of the DTE and the mesh acceleration.
+
+The second step of a comparison. A record (measured, or a model replay) is
+band-limited to ``DTE_MESH_HARMONICS`` mesh harmonics and time-synchronously
+averaged per shaft (:func:`gear_model.analysis.shaft_tsas`); the complex
+order amplitudes of the two TSAs are its :class:`Signature`. In it:
+
+* pinion orders ``1 .. (K + 1/2) z1`` (the mesh harmonics ``k z1``, the
+  pinion's shaft orders and their sidebands);
+* wheel orders ``1 .. (K + 1/2) z2`` without the mesh harmonics ``k z2``
+  (already in the pinion TSA): the wheel's shaft orders and sidebands.
+
+The mean (order 0) is left out: it is relative to the encoders' zero.
+
+The measured noise of each order (:func:`noise_floor`) comes from two
+disjoint halves of the condition: their TSAs share the synchronous content,
+so half the power of their difference, smoothed over bands of orders, is the
+noise of a half's TSA; it falls as 1/revolutions for the whole condition.
+The encoders' counting error is estimated apart
+(:func:`quantization_floor`, the model is compared unquantized) and the
+larger of the two is the floor of each order.
+"""
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gear_model import analysis as an
+
+__all__ = ['DTE_MESH_HARMONICS', 'BLOCKS', 'Signature', 'measured_signature', 'model_signature',
+           'NoiseFloor', 'noise_floor', 'quantization_floor', 'aligned_wheel_revolutions', 'shifted_tsa_mean']
+
+#: Mesh harmonics kept in the DTE and acceleration bands.
+DTE_MESH_HARMONICS = 4
+#: (signal, shaft) blocks of a signature.
+BLOCKS = (('dte', 'pinion'), ('dte', 'wheel'), ('accel', 'pinion'), ('accel', 'wheel'))
+
+
+@dataclass(frozen=True)
+class Signature:
+    """Per-shaft TSAs of DTE [m] and acceleration [m/s^2] and their order spectra.
+
+    Attributes
+    ----------
+    dte, accel : gear_model.analysis.ShaftTsa
+    z1, z2 : int
+    orders : dict
+        shaft -> int array of the orders kept (module docstring).
+    spectra : dict
+        (signal, shaft) -> complex amplitudes at ``orders[shaft]``.
+    """
+
+    dte: an.ShaftTsa
+    accel: an.ShaftTsa
+    z1: int
+    z2: int
+    orders: dict
+    spectra: dict
+
+    def frequencies_hz(self, shaft):
+        """Frequency of each order of ``shaft`` at the mean running speed [Hz]."""
+        f = self.dte.pinion_frequency_hz if shaft == 'pinion' else self.dte.wheel_frequency_hz
+        return self.orders[shaft] * f
+
+    def n_revolutions(self, shaft):
+        return int(getattr(self.dte, shaft).n_revolutions)
+
+    @property
+    def max_dte_m(self):
+        """Maximum of the synchronous DTE relative to the encoders' zero (Table 5 style) [m]."""
+        return self.dte.synchronous_max
+
+    @property
+    def dte_mean_m(self):
+        """Mean of the pinion TSA of the DTE [m] (relative to the encoders' zero)."""
+        return float(self.dte.pinion.mean.mean())
+
+
+def _orders(z, keep_mesh):
+    n = np.arange(1, int(math.floor((DTE_MESH_HARMONICS + 0.5) * z)) + 1)
+    return n if keep_mesh else n[n % z != 0]
+
+
+def _signature(dte, accel, z1, z2):
+    orders = {'pinion': _orders(z1, True), 'wheel': _orders(z2, False)}
+    spectra = {}
+    for signal, tsa in (('dte', dte), ('accel', accel)):
+        for shaft in ('pinion', 'wheel'):
+            c = an.order_spectrum(getattr(tsa, shaft).mean)[1]
+            spectra[signal, shaft] = c[orders[shaft]]
+    return Signature(dte, accel, z1, z2, orders, spectra)
+
+
+def measured_signature(measurement, sl, geometry):
+    """:class:`Signature` of the measured encoders and accelerometer in a sample slice."""
+    m = measurement
+    dte = an.dte_from_encoders(m.pinion_angle_rad[sl], m.wheel_angle_rad[sl], geometry.rb1, geometry.rb2,
+                               m.counts_per_rev)
+    tsas = an.shaft_tsas(m.time_s[sl], m.pinion_angle_rad[sl], m.wheel_angle_rad[sl],
+                         [dte, m.accel_loa_m_s2[sl]], m.sample_rate_hz, geometry.z1, geometry.z2,
+                         max_mesh_harmonic=DTE_MESH_HARMONICS, counts_per_rev=m.counts_per_rev)
+    return _signature(tsas[0], tsas[1], geometry.z1, geometry.z2)
+
+
+def model_signature(replay, geometry, part=slice(None)):
+    """:class:`Signature` of a model replay (exact angles; acceleration before the sensor path)."""
+    r = replay
+    tsas = an.shaft_tsas(r.time_s[part], r.pinion_angle_rad[part], r.wheel_angle_rad[part],
+                         [r.dte_m[part], r.dte_accel_m_s2[part]], r.sample_rate_hz, geometry.z1, geometry.z2,
+                         max_mesh_harmonic=DTE_MESH_HARMONICS, counts_per_rev=None)
+    return _signature(tsas[0], tsas[1], geometry.z1, geometry.z2)
+
+
+def shifted_tsa_mean(tsa_mean, angle_rad):
+    """An average revolution seen ``angle_rad`` further on: ``x(phi + angle)`` (Fourier shift)."""
+    x = np.asarray(tsa_mean, dtype=float)
+    c = np.fft.rfft(x)
+    return np.fft.irfft(c * np.exp(1j * np.arange(c.size) * angle_rad), n=x.size)
+
+
+@dataclass(frozen=True)
+class NoiseFloor:
+    """Measured noise of a condition's signature: variance of each complex order amplitude.
+
+    Attributes
+    ----------
+    variance : dict
+        (signal, shaft) -> ``E|noise|^2`` per order of ``Signature.orders[shaft]``
+        for the whole condition [m^2 or (m/s^2)^2].
+    method : str
+        ``'half split'`` or ``'asynchronous'`` (condition too short to split).
+    """
+
+    variance: dict
+    method: str
+
+    def scaled(self, factor):
+        """The floor of a record ``1/factor`` as long (variance x factor)."""
+        return replace(self, variance={k: v * factor for k, v in self.variance.items()})
+
+    def rms(self, signal):
+        """Synchronous RMS of this noise over both shafts' orders [m or m/s^2]."""
+        return math.sqrt(0.5 * sum(float(np.sum(self.variance[signal, s])) for s in ('pinion', 'wheel')))
+
+
+def aligned_wheel_revolutions(minimum, z1, z2, span=4):
+    """Wheel revolutions (``minimum`` .. ``minimum + span - 1``) closest to whole pinion revolutions.
+
+    A TSA over a window that is not a whole number of revolutions of the
+    *other* shaft keeps part of that shaft's orders (39 % of pinion order 1
+    in the wheel TSA of 3 wheel revolutions of the 21/37 pair, 5 % with 4 =
+    7.05 pinion revolutions): two halves of a condition are compared on the
+    count with the smallest mismatch ``|n z2/z1 - round(n z2/z1)|``.
+    """
+    counts = range(int(minimum), int(minimum) + span)
+    return min(counts, key=lambda n: abs(n * z2 / z1 - round(n * z2 / z1)))
+
+
+def _band_mean(power, orders, z, keep_mesh):
+    """Mean of ``power`` over bands of ~z/2 orders, mesh orders left out of the means."""
+    out = np.empty_like(power)
+    width = max(2, z // 2)
+    edges = np.arange(0, orders[-1] + width, width)
+    use = np.ones(orders.size, dtype=bool) if not keep_mesh else (orders % z != 0)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (orders > lo) & (orders <= hi)
+        pick = sel & use
+        out[sel] = power[pick].mean() if pick.any() else power[sel].mean()
+    return out
+
+
+def _halves(segment, z1, z2):
+    """Two disjoint aligned stretches of ``segment`` (Segments), or None if it is too short."""
+    wheel_hz = segment.pinion_speed_rpm / 60.0 * z1 / z2
+    half_revs = int((segment.stop_s - segment.start_s) * wheel_hz / 2.0 - 1.0)
+    if half_revs < 2:
+        return None
+    n = aligned_wheel_revolutions(2, z1, z2, span=half_revs - 1)
+    length_s = (n + 1.0) / wheel_hz
+    return [replace(segment, start_s=segment.start_s + k * length_s, stop_s=segment.start_s + (k + 1) * length_s)
+            for k in range(2)]
+
+
+def noise_floor(measurement, segment, geometry, signature):
+    """Measured noise of ``signature`` (the whole ``segment``), module docstring.
+
+    Falls back to the asynchronous RMS spread evenly over the in-band orders
+    when the segment holds less than two aligned halves of >= 2 wheel
+    revolutions.
+    """
+    z1, z2 = geometry.z1, geometry.z2
+    halves = _halves(segment, z1, z2)
+    variance = {}
+    if halves is not None:
+        sigs = [measured_signature(measurement, measurement.segment_slice(h), geometry) for h in halves]
+        for signal, shaft in BLOCKS:
+            z = z1 if shaft == 'pinion' else z2
+            d = sigs[0].spectra[signal, shaft] - sigs[1].spectra[signal, shaft]
+            revs = min(h.n_revolutions(shaft) for h in sigs) / signature.n_revolutions(shaft)
+            variance[signal, shaft] = _band_mean(0.5 * np.abs(d) ** 2, signature.orders[shaft], z,
+                                                 shaft == 'pinion') * revs
+        return NoiseFloor(variance, 'half split')
+    for signal, shaft in BLOCKS:
+        tsa = getattr(getattr(signature, signal), shaft)
+        n_band = _orders(z1 if shaft == 'pinion' else z2, True).size
+        variance[signal, shaft] = np.full(signature.orders[shaft].size,
+                                          2.0 * tsa.asynchronous_rms ** 2 / (tsa.n_revolutions * n_band))
+    return NoiseFloor(variance, 'asynchronous')
+
+
+def _quantized_signature(replay, part, geometry, counts_per_rev, offsets):
+    """Signature of a replay seen through encoders whose count edges sit ``offsets`` counts off."""
+    c = 2.0 * math.pi / counts_per_rev
+    q1 = (np.floor(replay.pinion_angle_rad[part] / c + offsets[0]) - offsets[0]) * c
+    q2 = (np.floor(replay.wheel_angle_rad[part] / c + offsets[1]) - offsets[1]) * c
+    dte = an.dte_from_encoders(q1, q2, geometry.rb1, geometry.rb2, counts_per_rev)
+    tsas = an.shaft_tsas(replay.time_s[part], q1, q2, [dte, replay.dte_accel_m_s2[part]], replay.sample_rate_hz,
+                         geometry.z1, geometry.z2, max_mesh_harmonic=DTE_MESH_HARMONICS,
+                         counts_per_rev=counts_per_rev)
+    return _signature(tsas[0], tsas[1], geometry.z1, geometry.z2)
+
+
+def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws=6, seed=0):
+    """Power of the encoders' counting error in a signature, per order (band mean).
+
+    The model is compared without quantization (its angles are exact), the
+    measurement with it. The counting error does not all average out: at a
+    DAQ rate that is a whole multiple of the shaft frequency (50 kHz and 600
+    rpm: 5000 samples per pinion revolution) part of it repeats every
+    revolution, and it jitters the angle axis of the TSA, which spreads the
+    mesh harmonics into their neighbours. It is estimated on the model's
+    motion: the replay's angles are counted by encoders whose edges sit at
+    ``draws`` random sub-count offsets (where the real edges sit is unknown)
+    and the mean power of the difference from the exact signature, averaged
+    over each order family (the error is a modulation of the shaft motion, so
+    it gathers in families of sidebands), is the floor.
+
+    Returns
+    -------
+    dict
+        (signal, shaft) -> variance per order of the span ``part`` of the replay.
+    """
+    exact = model_signature(replay, geometry, part)
+    rng = np.random.default_rng(seed)
+    power = {block: np.zeros(exact.orders[block[1]].size) for block in BLOCKS}
+    for _ in range(int(draws)):
+        quantized = _quantized_signature(replay, part, geometry, counts_per_rev, rng.uniform(size=2))
+        for block in BLOCKS:
+            power[block] += np.abs(quantized.spectra[block] - exact.spectra[block]) ** 2 / draws
+    return {block: _family_mean(v, exact.orders[block[1]], geometry.z1 if block[1] == 'pinion' else geometry.z2)
+            for block, v in power.items()}
+
+
+def _family_mean(power, orders, z):
+    """Mean of ``power`` over each order family (the shaft order m and its sidebands k z +- m)."""
+    family = np.abs(orders - np.round(orders / z) * z).astype(int)
+    out = np.empty_like(power)
+    for f in np.unique(family):
+        sel = family == f
+        out[sel] = power[sel].mean()
+    return out
