@@ -66,9 +66,9 @@
     output_bandwidth_hz: 500.0
     input_noise_std_n_m: 0.005   # white noise per sample [N m] (ASSUMED, 20 N m meter)
     output_noise_std_n_m: 0.01   # (ASSUMED, 50 N m meter)
-    input_offset_n_m: 0.01       # zero offset [N m] (ASSUMED)
+    input_offset_n_m: 0.01       # zero offset [N m] (ASSUMED; prior +-0.2 N m, calibrate)
     output_offset_n_m: -0.02
-    input_gain: 1.0              # span: measured / true torque [-] (calibrated meter)
+    input_gain: 1.0              # span: measured / true torque [-] (calibrated meter; prior +-2 %)
     output_gain: 1.0
     speed_bandwidth_hz: 100.0    # speed channel -3 dB [Hz] (ASSUMED)
     speed_resolution_rpm: 0.1    # speed quantization [rpm]
@@ -79,11 +79,11 @@
     sensitivity_v_per_g: 0.1     # ZHY-6001 100 mV/g (Table 4)
     adc_range_v: 5.0             # DAQ input range +-V
     adc_bits: 16                 # DAQ resolution
-    loa_path_gain: 0.1           # m_e / m_seat transmissibility, line of action (ASSUMED)
+    loa_path_gain: 0.1           # m_e / m_seat transmissibility, line of action (ASSUMED; prior x0.1-10)
     x_path_gain: 0.1             # same, x direction (ASSUMED)
-    loa_resonance_hz: 2600.0     # mounting-path mode, line of action [Hz] (ASSUMED)
+    loa_resonance_hz: 2600.0     # mounting-path mode, line of action [Hz] (ASSUMED; prior 1-7 kHz)
     x_resonance_hz: 1900.0       # mounting-path mode, x [Hz] (ASSUMED)
-    loa_damping_ratio: 0.05
+    loa_damping_ratio: 0.05      # (ASSUMED; prior x0.25-4)
     x_damping_ratio: 0.05
     x_angle_from_loa_deg: 70.0   # x horizontal, line of action 20 deg from vertical
     structural_noise_std_m_s2: 0.5   # broadband structure-borne noise at the path input [m/s^2]

@@ -39,11 +39,12 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_model.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
 
 __all__ = ['ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node',
            'resolve_config_path', 'time_msg', 'diagnostic_array', 'OK', 'WARN', 'ERROR',
@@ -53,6 +54,10 @@ __all__ = ['ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node',
 #: lockstep run at full speed-up does not overwrite messages a recorder has not taken yet.
 TYPED_QOS = QoSProfile(reliability=DEFAULT_QOS.reliability, history=DEFAULT_QOS.history, depth=100,
                        durability=DEFAULT_QOS.durability)
+
+#: Latched topics (the sensor parameters): reliable, transient local, the last message kept.
+LATCHED_QOS = QoSProfile(reliability=DEFAULT_QOS.reliability, history=DEFAULT_QOS.history, depth=1,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: Exit code of a node refusing its parameters.
 EXIT_PARAMETER_ERROR = 2
@@ -390,10 +395,13 @@ class SensorNode(Node):
     """Base of the DAQ sensor nodes: plant block in, measured block (same t0_ns, seq) out.
 
     Subclasses give ``model_factory(sample_rate_hz)`` (a gear_model.sensors
-    model), the output topic and ``publish_typed(block, measured)`` for the
+    model), the output topic and ``publish_typed(block, window)`` for the
     50 Hz typed topic, called once per ``TYPED_PERIOD_S`` of bench time (every
     second 10 ms block) with ``window``, the measured samples of that window
-    (its blocks, in order).
+    (its blocks, in order). The node's parameters are published once,
+    latched, on ``daq/sensor_parameters`` (std_msgs/String, JSON): a recorder
+    keeps them in the bag, where compare, calibrate and diagnose find the
+    bench's measurement chain.
 
     Parameters
     ----------
@@ -415,6 +423,9 @@ class SensorNode(Node):
         self._window = []
         self._block_pub = self.create_publisher(Float64MultiArray, output_topic, BLOCK_QOS)
         self.create_subscription(Float64MultiArray, 'truth/plant', self._on_plant, BLOCK_QOS)
+        # the sensor's parameters, latched, so that a recorder puts them in the bag (gear_model.chain)
+        self._parameters_pub = self.create_publisher(String, SENSOR_PARAMETERS_TOPIC, LATCHED_QOS)
+        self._parameters_pub.publish(String(data=sensor_parameters_json(node_name, vars(self.params))))
 
     def model_factory(self, sample_rate_hz):
         raise NotImplementedError

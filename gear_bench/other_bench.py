@@ -108,11 +108,18 @@ def record(path, model, draw, operating_points, effects=None, seed=0, start=None
     into the bag, like a recorder of another bench; True writes the drawn
     ones, like this project's recorder on that bench. A rolling start puts the
     pinion at a random angle (from ``seed``) when the encoders are zeroed.
+
+    Returns
+    -------
+    float
+        The pinion angle at the first sample, where the encoders were zeroed
+        (0 for a start from rest) [rad]: the truth a test needs to express a
+        fitted phase or tooth in the plant's frame. Never written into the bag.
     """
     start = start or draw.start
-    angle = float(np.random.default_rng(seed + 7919).uniform(0.0, 2.0 * math.pi))
-    return synthesize_bag(path, draw.plant(model, effects), operating_points, storage=storage, seed=seed,
-                          sensor_parameters=draw.sensor_parameters, start=start,
-                          initial_pinion_angle_rad=angle if start == 'rolling' else 0.0,
-                          speed_loop_bandwidth_hz=draw.speed_loop_bandwidth_hz,
-                          record_sensor_parameters=record_sensor_parameters)
+    angle = float(np.random.default_rng(seed + 7919).uniform(0.0, 2.0 * math.pi)) if start == 'rolling' else 0.0
+    synthesize_bag(path, draw.plant(model, effects), operating_points, storage=storage, seed=seed,
+                   sensor_parameters=draw.sensor_parameters, start=start, initial_pinion_angle_rad=angle,
+                   speed_loop_bandwidth_hz=draw.speed_loop_bandwidth_hz,
+                   record_sensor_parameters=record_sensor_parameters)
+    return angle

@@ -34,7 +34,7 @@ from gear_model.residual import TORQUE_KEYS, Comparison, family_chi2
 
 __all__ = ['CalibrationParameter', 'PARAMETERS', 'Calibration', 'calibrate', 'apply_values', 'settings_of',
            'NUISANCE',
-           'DEFAULT_TOLERANCE', 'MIN_TOLERANCE', 'SCREEN_SD_RATIO', 'FAMILY_Z_LIMIT']
+           'DEFAULT_TOLERANCE', 'MIN_TOLERANCE', 'SCREEN_SD_RATIO']
 
 #: The model's relative uncertainty before any calibration: DTE, and acceleration (the mount's
 #: mode anywhere in 1.5-10 kHz changes the path's gain at 4 fm by up to ~30 %).
@@ -45,8 +45,6 @@ MIN_TOLERANCE = 0.02
 SCREEN_SD_RATIO = 0.9
 #: The accelerometer path gain: linear, profiled by the comparison rather than fitted.
 GAIN_KEY = 'accelerometer.loa_path_gain'
-#: An order family whose residual z-score ((chi2 - dof) / sqrt(2 dof)) exceeds this is "above the floor".
-FAMILY_Z_LIMIT = 4.0
 
 
 @dataclass(frozen=True)
@@ -254,7 +252,7 @@ class Calibration:
     accel_gain_sd : float
         Relative 1-sigma of the accelerometer path gain.
     healthy : bool
-        No order family above ``FAMILY_Z_LIMIT`` after calibration.
+        No order family above its floor after calibration (:func:`gear_model.residual.family_chi2`).
     words : list of str
     n_replays : int
     """
@@ -301,7 +299,7 @@ class Calibration:
             'correlation': [{'a': a, 'b': b, 'correlation': round(v, 4)} for (a, b), v in self.correlation.items()
                             if a < b and abs(v) >= 0.5],
             'residual_to_floor_before': self.before.ratio, 'residual_to_floor_after': self.after.ratio,
-            'families_above_floor': [f for f in self.families if f['z_score'] > FAMILY_Z_LIMIT],
+            'families_above_floor': [f for f in self.families if f['above_floor']],
             'tolerance': self.tolerance, 'accel_gain_sd': self.accel_gain_sd, 'healthy': self.healthy,
             'mesh_phase_rad': self.after.mesh_phase_rad, 'words': self.words, 'n_replays': self.n_replays,
         }
@@ -373,13 +371,13 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
             'identified_by': param.identified_by})
     tolerance = _tolerance(judged, after)
     families = family_chi2(after, judged)
-    healthy = not any(f['z_score'] > FAMILY_Z_LIMIT for f in families)
+    healthy = not any(f['above_floor'] for f in families)
     cov = _torque_covariance(final, fitted, free)
     cal = Calibration(model=cal_model, chain=cal_chain, estimates=estimates, correlation=final.correlation,
                       before=before, after=after, families=families, tolerance=tolerance, torque_covariance=cov,
-                      accel_gain_sd=float(gain_sd / gain), healthy=healthy, words=[], conditions=list(measurement.segments),
+                      accel_gain_sd=float(gain_sd / gain), healthy=healthy, words=[], conditions=list(comparison.spans['full']),
                       n_replays=comparison.n_replays + judged.n_replays)
-    cal.words = _words(cal, measurement)
+    cal.words = _words(cal, measurement) + list(comparison.warnings)
     return cal
 
 
@@ -489,7 +487,7 @@ def _words(cal, measurement):
     if len({round(s.input_torque_nm) for s in cal.conditions}) < 2:
         words.append('one load only: a torque meter\'s offset and span, and a static (profile) error and a '
                      'stiffness error, cannot be told apart; calibrate on two loads')
-    above = [f for f in cal.families if f['z_score'] > FAMILY_Z_LIMIT]
+    above = [f for f in cal.families if f['above_floor']]
     if above:
         words.append('after calibration the residual is still above the floor at %s: the "healthy" run may '
                      'not be healthy (diagnose it, or calibrate on another run)' % ', '.join(

@@ -22,13 +22,14 @@ import numpy as np
 
 from gear_model import analysis as an
 from gear_model.calibration import settings_of
+from gear_model.dynamics import static_rolling_state
 from gear_model.parameters import ParameterError, default_config_path
 from gear_model.replay import ANGLE_LOCK_LIMIT_RAD, angle_lock_words
 from gear_model.residual import Comparison
 from gear_model.signature import DTE_MESH_HARMONICS
 
 __all__ = ['ConditionResult', 'CompareResult', 'compare', 'compare_history', 'default_model_path',
-           'comparison_for', 'tsa_of_orders']
+           'comparison_for', 'tsa_of_orders', 'rest_dte_m']
 
 
 def default_model_path():
@@ -42,6 +43,14 @@ def comparison_for(measurement, model, chain, segments=None):
     if segments is not None:
         measurement = replace(measurement, segments=list(segments))
     return Comparison(measurement, model, chain, s['tolerance'], s['accel_gain_sd'], s['torque_covariance'])
+
+
+def rest_dte_m(model, first):
+    """The model's DTE at rest, flanks touching, unloaded, theta1 = 0: where encoders zeroed at rest
+    read 0 (with the stiffness of the measurement's first condition) [m]."""
+    spec = model.build_spec(max(first.input_torque_nm, 1e-3), first.pinion_speed_rpm)
+    y = static_rolling_state(spec, 0.0, 0.0)
+    return float(spec.geometry.rb1 * y[0] - spec.geometry.rb2 * y[1])
 
 
 def tsa_of_orders(orders, values, n):
@@ -169,10 +178,11 @@ def _condition(comparison, evaluation, index, detail, dte_mean_known):
         words += [w for w in (_standout(by_pinion_tooth, 'pinion tooth'), _standout(by_wheel_tooth, 'wheel tooth'))
                   if w]
     if dte_mean_known:
-        max_model = detail['signature'].max_dte_m
+        rest = rest_dte_m(comparison.model, comparison.spans['full'][0])
+        max_model = detail['signature'].max_dte_m - rest
         metrics['max_dte_model_m'] = max_model
         metrics['max_dte_error_pct'] = 100.0 * (max_model - max_meas) / abs(max_meas) if max_meas else None
-        metrics['dte_mean_model_m'] = detail['signature'].dte_mean_m
+        metrics['dte_mean_model_m'] = detail['signature'].dte_mean_m - rest
         metrics['dte_mean_error_m'] = metrics['dte_mean_measured_m'] - metrics['dte_mean_model_m']
         words.append('max DTE %.4g m measured vs %.4g m model (%+.1f %%)' % (
             max_meas, max_model, metrics['max_dte_error_pct']))
@@ -280,7 +290,7 @@ def compare(measurement, model, chain, segments=None, comparison=None):
                   for i in range(len(comparison.spans['full']))]
     locks = [d['angle_error_rms_rad'] for d in details]
     words = [c.words for c in conditions] + _operating_point_words(conditions)
-    warnings = list(measurement.warnings)
+    warnings = list(measurement.warnings) + list(comparison.warnings)
     warnings += [angle_lock_words(lock, comparison.geometry.z1) for lock in locks if lock > ANGLE_LOCK_LIMIT_RAD]
     return CompareResult(conditions, model.effect_names, warnings, words, chain.source, evaluation.mesh_phase_rad)
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from gear_model import analysis
 from gear_model import effects
-from gear_model.calibration import FAMILY_Z_LIMIT, NUISANCE, PARAMETERS, apply_values, free_parameters, settings_of
+from gear_model.calibration import NUISANCE, PARAMETERS, apply_values, free_parameters, settings_of
 from gear_model.fitting import CachedResidual, FreeParameter, refine, sweep
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError
@@ -153,7 +153,7 @@ class Diagnosis:
         return {
             'conditions': list(self.conditions),
             'residual_to_floor_ratio': round(float(self.residual_to_floor_ratio), 4),
-            'families_above_floor': [f for f in self.families if f['z_score'] > FAMILY_Z_LIMIT],
+            'families_above_floor': [f for f in self.families if f['above_floor']],
             'candidates': [dict(rank=i + 1, **c.to_json()) for i, c in enumerate(self.candidates)],
             'verdict': self.verdict, 'words': self.words, 'warnings': list(self.warnings),
             'mesh_phase_rad': self.mesh_phase_rad, 'settings': self.settings,
@@ -345,12 +345,26 @@ class _Problem:
         return CachedResidual(residual_of_values, free)
 
     def fit(self, hypothesis, start):
-        """Refine a hypothesis (with the nuisances) on the windows, then a step on the whole bag."""
+        """Refine a hypothesis on the windows, its own parameters first (nuisances held at their
+        prior centres), then jointly with the nuisances, then a step on the whole bag.
+
+        The null (``hypothesis`` None) is fitted with a robust loss: when the model lacks an
+        effect that leaves a residual many times the floor at a few orders, least squares
+        would drag the nuisances far from their priors to shave that residual. For the same
+        reason a hypothesis' own parameters are fitted first, the nuisances held.
+        """
+        n = 0
+        loss = 'cauchy' if hypothesis is None else 'linear'
+        if hypothesis is not None:
+            held = {p.name: p.prior_centre for p in self.nuisance}
+            own = self.residual(hypothesis, 'window', fixed_nuisance=held)
+            start = dict(refine(own, dict(start, **held), max_nfev=REFINE_EVALUATIONS).values, **held)
+            n += own.n_evaluations
         window = self.residual(hypothesis, 'window')
-        fit_w = refine(window, start, max_nfev=REFINE_EVALUATIONS)
+        fit_w = refine(window, start, max_nfev=REFINE_EVALUATIONS, loss=loss)
         full = self.residual(hypothesis, 'full')
-        fit = refine(full, fit_w.values, max_nfev=2)
-        return fit, window.n_evaluations + full.n_evaluations
+        fit = refine(full, fit_w.values, max_nfev=2, loss=loss)
+        return fit, n + window.n_evaluations + full.n_evaluations
 
 
 def _errors(evaluation, n):
@@ -458,7 +472,8 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     words = _words(comparison, null_eval, families, verdict, measurement)
     return Diagnosis(conditions=conditions, candidates=tuple(candidates), verdict=verdict,
                      residual_to_floor_ratio=null_eval.ratio, families=tuple(families), words=words,
-                     warnings=tuple(measurement.warnings), n_simulations=comparison.n_replays,
+                     warnings=tuple(measurement.warnings) + tuple(comparison.warnings),
+                     n_simulations=comparison.n_replays,
                      mesh_phase_rad=null_eval.mesh_phase_rad,
                      settings={'calibrated': settings['calibrated'], 'tolerance': settings['tolerance'],
                                'accel_gain_sd': settings['accel_gain_sd'], 'chain': chain.source})
@@ -528,7 +543,7 @@ def _verdict(candidates, families, settings):
                 'text': 'missing effect: %s (delta BIC %.0f for %d parameter(s); DTE RMS error %.3g -> %.3g m)' % (
                     best.name, best.delta_bic, best.n_parameters, best.error_before['dte_rms_m'],
                     best.error_after['dte_rms_m'])}
-    above = [f for f in families if f['z_score'] > FAMILY_Z_LIMIT]
+    above = [f for f in families if f['above_floor']]
     if not above:
         return {'kind': 'no_missing_effect', 'effect': None,
                 'text': 'no missing effect found: no hypothesis earns its parameters and every order family '
@@ -608,7 +623,7 @@ def _words(comparison, null_eval, families, verdict, measurement):
                      'residual / floor %.2f' % (seg.label, null_eval.rms_error('dte', i),
                                                 null_eval.rms_error('accel', i),
                                                 math.sqrt(null_eval.chi2_of(i) / null_eval.dof_of(i))))
-    above = [f for f in families if f['z_score'] > FAMILY_Z_LIMIT]
+    above = [f for f in families if f['above_floor']]
     if above:
         lines.append('order families above the floor: ' + ', '.join(
             '%s (z %.1f)' % (f['family'], f['z_score']) for f in above[:6]))

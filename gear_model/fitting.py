@@ -64,7 +64,8 @@ class FreeParameter:
         return math.log(value) if self.log_scale else float(value)
 
     def grid(self):
-        """Starting values of the coarse sweep, physical units."""
+        """Starting values of the coarse sweep, physical units: integers over their values (at most
+        64), phases over 6, others over 5 levels (5 per decade on a log axis over a decade)."""
         if self.guesses:
             return np.asarray(self.guesses, dtype=float)
         if self.kind == 'integer':
@@ -74,7 +75,9 @@ class FreeParameter:
             return values.astype(float)
         if self.kind == 'phase':
             return np.linspace(self.lower, self.lower + 2 * np.pi, 6, endpoint=False)
-        return np.array([self.from_unit(f) for f in (0.1, 0.3, 0.5, 0.7, 0.9)])
+        # 5 levels, 5 per decade on a log axis spanning decades (a resonance must not fall between two)
+        levels = 5 if not self.log_scale else max(5, int(math.ceil(5.0 * math.log10(self.upper / self.lower))))
+        return np.array([self.from_unit(f) for f in (np.arange(levels) + 0.5) / levels])
 
     def to_unit(self, value):
         """Physical value -> normalised fit coordinate (0..1 over the range)."""
@@ -198,7 +201,7 @@ def sweep(residual, start=None):
     return values
 
 
-def refine(residual, values, max_nfev=20, diff_step=0.005):
+def refine(residual, values, max_nfev=20, diff_step=0.005, loss='linear'):
     """Bounded least squares from ``values`` on the smooth parameters (integers fixed).
 
     Parameters
@@ -211,6 +214,10 @@ def refine(residual, values, max_nfev=20, diff_step=0.005):
         for the finite-difference Jacobian).
     diff_step : float
         Finite-difference step, as a share of each parameter's range.
+    loss : str
+        ``least_squares`` loss: ``'linear'`` (least squares), or ``'cauchy'`` (robust: a few
+        residuals far above the rest - an effect the model lacks - do not drive the fit;
+        ``f_scale`` 3, i.e. 3 sigma). The reported cost is the plain chi-square either way.
 
     Returns
     -------
@@ -241,7 +248,7 @@ def refine(residual, values, max_nfev=20, diff_step=0.005):
     lower = np.array([-np.inf if p.kind == 'phase' else 0.0 for p in smooth])
     upper = np.array([np.inf if p.kind == 'phase' else 1.0 for p in smooth])
     sol = least_squares(stacked, u0, bounds=(lower, upper), diff_step=diff_step, x_scale=1.0,
-                        ftol=1e-4, xtol=1e-4, max_nfev=max_nfev, method='trf')
+                        ftol=1e-4, xtol=1e-4, max_nfev=max_nfev, method='trf', loss=loss, f_scale=3.0)
     values = to_values(sol.x)
     for p in smooth:
         if p.kind == 'phase':

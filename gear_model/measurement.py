@@ -22,6 +22,11 @@ ENCODER_ZERO_AT_REST = 'at_rest'
 #: The recording started on a running, loaded bench: the encoders' zero is an arbitrary shaft
 #: position, so the DTE's mean (and the maximum DTE) and the mesh phase are not known.
 ENCODER_ZERO_UNDER_LOAD = 'under_load'
+#: A condition is steady once its mean DTE stays within this of its final value [m]
+#: (a larger step within a condition leaks into the lowest shaft orders of its TSA).
+DRIFT_TOLERANCE_M = 5.0e-7
+#: Band of that mean, as a fraction of the wheel frequency (below every shaft order).
+DRIFT_BAND_WHEEL_ORDERS = 0.3
 #: Below these the first 10 ms count as "at rest": input speed [rpm], torques [N m].
 _REST_SPEED_RPM = 1.0
 _REST_TORQUE_NM = 0.5
@@ -248,6 +253,55 @@ class Measurement:
                                  % (self.time_s[0], self.time_s[-1]))
         return slice(int(lo), int(hi))
 
+    def steady_segments(self, geometry, min_wheel_revolutions=3.0):
+        """The conditions with the spans where the DTE's mean still moves cut off, and warnings.
+
+        A plateau of speed and torques is not yet steady while the mean mesh
+        deflection moves (the thermal backlash and modulus settle, a load
+        still creeps): its mean (the encoder DTE low-passed at
+        ``DRIFT_BAND_WHEEL_ORDERS`` of the wheel frequency) must stay within
+        ``DRIFT_TOLERANCE_M`` of its value over the condition's second half.
+        The start (and end) where it does not is cut off; a condition left
+        shorter than ``min_wheel_revolutions`` is dropped. The cuts are
+        warnings.
+        """
+        out, warnings = [], []
+        for seg in self.segments:
+            sl = self.segment_slice(seg)
+            wheel_hz = seg.pinion_speed_rpm / 60.0 * geometry.z1 / geometry.z2
+            # filtered over the condition and up to 1 s either side, so its own edges stay outside
+            margin = int(self.sample_rate_hz)
+            wide = slice(max(sl.start - margin, 0), min(sl.stop + margin, self.time_s.size))
+            dte = an.dte_from_encoders(self.pinion_angle_rad[wide], self.wheel_angle_rad[wide], geometry.rb1,
+                                       geometry.rb2, self.counts_per_rev)
+            mean = an.lowpass_zero_phase(dte, self.sample_rate_hz, DRIFT_BAND_WHEEL_ORDERS * wheel_hz)
+            mean = mean[sl.start - wide.start:sl.stop - wide.start]
+            t = self.time_s[sl]
+            edge = 0
+            n = mean.size
+            reference = float(np.median(mean[n // 2:]))
+            off = np.abs(mean - reference) > DRIFT_TOLERANCE_M
+            head = np.flatnonzero(off[edge:n // 2])
+            tail = np.flatnonzero(off[n // 2:n - edge])
+            start = t[edge + head[-1]] if head.size else seg.start_s
+            stop = t[n // 2 + tail[0]] if tail.size else seg.stop_s
+            if start > seg.start_s or stop < seg.stop_s:
+                moved = float(np.max(np.abs(mean[edge:n - edge] - reference)))
+                if (stop - start) * wheel_hz < min_wheel_revolutions:
+                    warnings.append('%s: left out, its DTE mean moves by %.2g m (more than %.2g m: thermal or '
+                                    'load settling); record longer at steady speed and load'
+                                    % (seg.label, moved, DRIFT_TOLERANCE_M))
+                    continue
+                warnings.append('%s: %.2f s at the start%s left out, the DTE mean still moved by %.2g m there '
+                                '(thermal or load settling)' % (
+                                    seg.label, start - seg.start_s,
+                                    '' if stop >= seg.stop_s else ' and %.2f s at the end' % (seg.stop_s - stop),
+                                    moved))
+                sel = (self.time_s >= start) & (self.time_s < stop)
+                seg = Segment(float(start), float(stop), seg.pinion_speed_rpm,
+                              float(np.mean(self.input_torque_nm[sel])), float(np.mean(self.output_torque_nm[sel])))
+            out.append(seg)
+        return out, warnings
 
 
 

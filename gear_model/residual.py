@@ -14,7 +14,9 @@ wheel orders, with ``Delta = (mean measured DTE - mean model DTE) / rb2``
 the mesh, so its frame is off by the DTE's offset).
 
 Two nuisances every bag has are profiled out at each evaluation (the caller
-never fits them):
+never fits them), on the mesh harmonics (pinion orders ``k z1``) alone, so
+that an effect at shaft orders, whose phases are its own parameters, cannot
+pull them:
 
 * ``s``, the **mesh phase** of the encoders' zero: where the teeth were
   when the encoders were zeroed is not known (a recording started under
@@ -48,7 +50,8 @@ from gear_model.replay import replay
 from gear_model.signature import BLOCKS, measured_signature, model_signature, noise_floor, quantization_floor
 
 __all__ = ['ConditionTarget', 'Evaluation', 'Residual', 'Comparison', 'loss_torque_sd_nm', 'PHASE_GRID_POINTS',
-           'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM']
+           'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM', 'FAMILY_Z_LIMIT', 'FAMILY_RATIO_LIMIT',
+           'order_family', 'family_chi2']
 
 #: Points of the mesh-phase grid over one pinion tooth pitch (before the scalar search).
 PHASE_GRID_POINTS = 48
@@ -228,11 +231,17 @@ class Residual:
                 p = self._path(chain, i, signal, shaft) * sig.spectra[signal, shaft]
                 terms.append((i, signal, shaft, x, p, self.weights[i][signal, shaft], delta))
 
+        # the nuisances are set by the mesh harmonics alone (pinion orders k z1): an effect at shaft
+        # orders has phases of its own, and must not pull the mesh phase to fit them
+        mesh = [(i, signal, shaft, x[m], p[m], w[m], delta, self._orders[i][shaft][m])
+                for i, signal, shaft, x, p, w, delta in terms if shaft == 'pinion'
+                for m in [self._orders[i][shaft] % self.geometry.z1 == 0]]
+
         def profile(s):
-            """(chi-square of the spectra at mesh phase s, profiled accel gain scale)."""
+            """(chi-square of the mesh harmonics at mesh phase s, profiled accel gain scale, its sd)."""
             chi_dte, a_quad, a_lin, x_energy = 0.0, 0.0, 0.0, 0.0
-            for i, signal, shaft, x, p, w, delta in terms:
-                cross = float(np.real(np.sum(w * np.conj(x) * p * self._phases(i, shaft, s, delta))))
+            for i, signal, shaft, x, p, w, delta, n in mesh:
+                cross = float(np.real(np.sum(w * np.conj(x) * p * np.exp(1j * n * s))))
                 pp = float(np.sum(w * np.abs(p) ** 2))
                 xx = float(np.sum(w * np.abs(x) ** 2))
                 if signal == 'dte':
@@ -354,7 +363,11 @@ class Comparison:
         self._cache = {}
         self.spans = {'full': [], 'window': []}
         targets = {'full': [], 'window': []}
-        for seg in measurement.segments:
+        segments, self.warnings = measurement.steady_segments(g)
+        if not segments:
+            raise ParameterError('bag segments', len(measurement.segments), 'a condition whose DTE mean is '
+                                 'steady for >= 3 wheel revolutions (%s)' % '; '.join(self.warnings))
+        for seg in segments:
             window = _window_of(seg, window_wheel_revolutions, g.z1, g.z2)
             full_sig = measured_signature(measurement, measurement.segment_slice(seg), g)
             noise = noise_floor(measurement, seg, g, full_sig)
@@ -420,6 +433,14 @@ def _window_of(segment, wheel_revolutions, z1, z2):
     return replace(segment, stop_s=segment.start_s + duration_s)
 
 
+#: An order family is above its floor when its chi-square is both significant (z-score above
+#: this) and large (its mean over the family's degrees of freedom above FAMILY_RATIO_LIMIT,
+#: the residual RMS 1.7x its floor): a floor estimated within a factor of 2 must not raise
+#: alarms, an effect the model lacks leaves many times the floor.
+FAMILY_Z_LIMIT = 4.0
+FAMILY_RATIO_LIMIT = 3.0
+
+
 def order_family(order, z):
     """Family of a shaft order: 0 for the mesh harmonics ``k z``, else ``|n - k z|`` (shaft order
     ``m`` and its sidebands ``k fm +- m``)."""
@@ -432,8 +453,8 @@ def family_chi2(evaluation, comparison, span='full'):
     Returns
     -------
     list of dict
-        ``{'family': label, 'chi2', 'dof', 'z_score'}`` (``z = (chi2 - dof) / sqrt(2 dof)``),
-        largest ``z`` first; labels ``'mesh harmonics'``, ``'pinion order n'``,
+        ``{'family': label, 'chi2', 'dof', 'z_score', 'above_floor'}`` (``z = (chi2 - dof) /
+        sqrt(2 dof)``; ``above_floor``: ``FAMILY_Z_LIMIT``, ``FAMILY_RATIO_LIMIT``), largest ``z`` first; labels ``'mesh harmonics'``, ``'pinion order n'``,
         ``'wheel order n'``, ``'torque balance'``.
     """
     g = comparison.geometry
@@ -452,5 +473,9 @@ def family_chi2(evaluation, comparison, span='full'):
                 rows[label] = (c + float(value), n + 2)
         c, n = rows.get('torque balance', (0.0, 0))
         rows['torque balance'] = (c + evaluation.chi2_blocks[i, 'torque', ''], n + 1)
-    out = [{'family': k, 'chi2': c, 'dof': n, 'z_score': (c - n) / math.sqrt(2.0 * n)} for k, (c, n) in rows.items()]
+    out = []
+    for k, (c, n) in rows.items():
+        z = (c - n) / math.sqrt(2.0 * n)
+        out.append({'family': k, 'chi2': c, 'dof': n, 'z_score': z,
+                    'above_floor': bool(z > FAMILY_Z_LIMIT and c > FAMILY_RATIO_LIMIT * n)})
     return sorted(out, key=lambda r: -r['z_score'])

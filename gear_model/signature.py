@@ -220,8 +220,8 @@ def _quantized_signature(replay, part, geometry, counts_per_rev, offsets):
     return _signature(tsas[0], tsas[1], geometry.z1, geometry.z2)
 
 
-def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws=6, seed=0):
-    """Power of the encoders' counting error in a signature, per order (band mean).
+def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws=8, seed=0):
+    """Power of the encoders' counting error in a signature, per order (family mean, worst draw).
 
     The model is compared without quantization (its angles are exact), the
     measurement with it. The counting error does not all average out: at a
@@ -230,10 +230,11 @@ def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws
     revolution, and it jitters the angle axis of the TSA, which spreads the
     mesh harmonics into their neighbours. It is estimated on the model's
     motion: the replay's angles are counted by encoders whose edges sit at
-    ``draws`` random sub-count offsets (where the real edges sit is unknown)
-    and the mean power of the difference from the exact signature, averaged
-    over each order family (the error is a modulation of the shaft motion, so
-    it gathers in families of sidebands), is the floor.
+    ``draws`` random sub-count offsets (where the real edges sit is unknown);
+    the power of the difference from the exact signature is averaged over
+    each order family (the error is a modulation of the shaft motion, so it
+    gathers in families of sidebands), and the largest of the draws is the
+    floor of that family (which family it fills depends on the offset).
 
     Returns
     -------
@@ -242,13 +243,15 @@ def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws
     """
     exact = model_signature(replay, geometry, part)
     rng = np.random.default_rng(seed)
-    power = {block: np.zeros(exact.orders[block[1]].size) for block in BLOCKS}
+    floor = {block: np.zeros(exact.orders[block[1]].size) for block in BLOCKS}
     for _ in range(int(draws)):
         quantized = _quantized_signature(replay, part, geometry, counts_per_rev, rng.uniform(size=2))
         for block in BLOCKS:
-            power[block] += np.abs(quantized.spectra[block] - exact.spectra[block]) ** 2 / draws
-    return {block: _family_mean(v, exact.orders[block[1]], geometry.z1 if block[1] == 'pinion' else geometry.z2)
-            for block, v in power.items()}
+            z = geometry.z1 if block[1] == 'pinion' else geometry.z2
+            power = _family_mean(np.abs(quantized.spectra[block] - exact.spectra[block]) ** 2,
+                                 exact.orders[block[1]], z)
+            floor[block] = np.maximum(floor[block], power)
+    return floor
 
 
 def _family_mean(power, orders, z):

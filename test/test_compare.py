@@ -9,9 +9,17 @@ import pytest
 
 from gear_bench.bag_reader import load_measurement
 from gear_bench.synth_bag import synthesize_bag
-from gear_model.compare import compare, compare_history, default_model_path, find_segments
+from gear_model.chain import MeasurementChain
+from gear_model.compare import compare as compare_with_chain, compare_history, default_model_path
+from gear_model.measurement import find_segments
 from gear_model.model import GearPairModel
 from gear_model.parameters import ParameterError
+
+
+def compare(measurement, model, **kwargs):
+    """compare through the chain the bench recorded in the bag (this project's recorder writes it)."""
+    return compare_with_chain(measurement, model, MeasurementChain.from_mapping(measurement.sensor_parameters),
+                              **kwargs)
 
 RUNOUT = {'eccentricity_m': 2e-5, 'phase_rad': 0.3}
 
@@ -56,7 +64,8 @@ def test_null_case_is_at_the_floor(null_bag, model):
         assert abs(m['max_dte_error_pct']) < 2.0
         assert abs(m['dte_mean_error_m']) < 1e-6
         assert m['accel_rms_error_m_s2'] < 0.1 * m['accel_rms_measured_m_s2']
-        assert m['replay_pinion_angle_error_rms_rad'] < 2 * np.pi / 21 / 50     # in time, to 1/50 tooth
+        assert m['replay_pinion_angle_error_rms_rad'] < 0.003 and m['replay_angle_locked']
+        assert abs(m['mesh_phase_rad']) < 0.005          # encoders zeroed at rest at the model's zero
         assert 'the residual is at the measurement floor' in c.words
     assert any(w.startswith('from 4.9') and '(x2.0' in w for w in result.words)    # split by operating point
     # the load doubles the DTE fluctuation (Table 5 trend), measured and modelled alike
@@ -80,7 +89,8 @@ def test_hidden_runout_is_named_by_its_order(runout_bag, model):
 
 def test_history_error_falls_when_the_effect_is_added(runout_bag, model):
     measurement, _, _ = runout_bag
-    history = compare_history(measurement, model, [('pinion_runout', RUNOUT)])
+    history = compare_history(measurement, model, MeasurementChain.from_mapping(measurement.sensor_parameters),
+                              [('pinion_runout', RUNOUT)])
     assert [label for label, _ in history] == ['model', '+pinion_runout']
     before, after = (r.dte_rms_error_m for _, r in history)
     assert after < 0.1 * before
@@ -191,3 +201,20 @@ def test_torque_meter_on_its_own_rate_is_interpolated_with_a_warning(model, tmp_
     assert seg.input_torque_nm == pytest.approx(5.0, rel=0.05)
     (c,) = compare(measurement, model).conditions
     assert c.metrics['dte_rms_error_m'] <= 2 * c.metrics['floor_dte_residual_rms_m']
+
+
+def test_a_bag_started_under_load_compares_the_fluctuation_only(model, tmp_path):
+    """Encoders zeroed in steady rolling at an arbitrary angle: no max-DTE figure, mesh phase found."""
+    angle = 1.234
+    synthesize_bag(tmp_path / 'bag', model, [(600, 10.0, 3.0)], seed=8, start='rolling',
+                   initial_pinion_angle_rad=angle)
+    measurement = load_measurement(tmp_path / 'bag')
+    assert measurement.encoder_zero == 'under_load'
+    (c,) = compare(measurement, model).conditions
+    m = c.metrics
+    assert m['max_dte_error_pct'] is None and m['max_dte_measured_m'] is None and m['dte_mean_known'] is False
+    assert 'zeroed under load' in c.words and 'max DTE' not in c.words
+    pitch = 2 * np.pi / 21
+    offset = (angle - m['mesh_phase_rad']) / pitch
+    assert abs(offset - round(offset)) < 0.01          # the model's teeth put where the plant's were
+    assert m['dte_rms_error_m'] < 0.05 * m['dte_rms_measured_m']

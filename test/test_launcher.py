@@ -111,7 +111,12 @@ def test_bench_lockstep_topic_setpoints_clean_stop_and_every_block_recorded(tmp_
     # speed-up with /clock in 50 ms steps about every 0.2 s (12 measured); the watchdog is 1 s
     assert counts['/bench/drive/setpoint_rpm']['received'] >= 10
     assert counts['/bench/brake/setpoint_nm']['received'] >= 10
-    enc = read_bag(bag).topics['/bench/daq/encoders']
+    data = read_bag(bag)
+    # the sensor nodes' parameters, latched, are in the bag: the bench's own measurement chain
+    assert counts['/bench/daq/sensor_parameters']['received'] == 3
+    assert set(data.sensor_parameters) == {'encoders', 'torque_meters', 'accelerometer'}
+    assert data.sensor_parameters['accelerometer']['loa_path_gain'] == 0.1        # config/bench.yaml
+    enc = data.topics['/bench/daq/encoders']
     last = enc.time_ns >= enc.time_ns[-1] - 300_000_000
     rpm = np.polyfit(enc.time_ns[last] * 1e-9, enc.channel('pinion_angle')[last], 1)[0] * 60 / (2 * np.pi)
     assert abs(rpm - 600.0) < 15.0, rpm

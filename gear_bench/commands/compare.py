@@ -16,7 +16,7 @@ import sys
 import numpy as np
 import yaml
 
-from gear_bench.analysis_inputs import InputError, load_inputs
+from gear_bench.analysis_inputs import InputError, load_inputs, load_model
 from gear_model import analysis as an
 from gear_model.compare import compare_history
 from gear_model.geometry import GearGeometry
@@ -223,10 +223,11 @@ def _save(fig, directory, name, md, title):
 
 def run(args):
     try:
-        measurement, model, chain, model_path = load_inputs(args.bag, args.model)
+        model, _ = load_model(args.model)
         steps = [parse_add(s) for s in args.add]
-        for name, params in steps:       # validate every step before the (long) replays
+        for name, params in steps:       # validate every step before reading the bag
             model.with_effect(name, **params)
+        measurement, model, chain, model_path = load_inputs(args.bag, args.model)
         history = compare_history(measurement, model, chain, steps)
     except (InputError, ParameterError, FloatingPointError) as exc:
         print('gear-bench compare: error: %s' % exc, file=sys.stderr)

@@ -1,20 +1,25 @@
-"""`gear-bench demo`: the bench demo, end to end.
+"""`gear-bench demo`: the bench demo, end to end, on a bench the model was not made from.
 
-1. Bring up the whole bench (real nodes in separate processes) with a scenario
-   whose "physical" gear pair has an effect the paper model lacks, and record
-   a bag with the project's recorder (measured topics only).
-2. Compare the bag with the paper's model (``config/models/paper.yaml``).
-3. Diagnose: fit every catalogue effect and calibration parameter, rank them,
-   add the verdict's fix; repeat until the verdict is "no missing effect"
-   (at most ``--rounds``).
-4. Print and write the history of the error as effects are added, the reports
-   with plots, and finally the scenario's answer key (read from the scenario
-   file only after the diagnosis is done; the diagnosis never sees it).
+1. Bring up the whole bench (real nodes in separate processes) with a
+   scenario of *another* bench of the design (``other_bench``: its shaft
+   radii, inertias and backlash are not the ones config/gear_pair.yaml
+   assumes), healthy, and record a bag with the project's recorder.
+2. Calibrate the paper model on that healthy run (``gear-bench calibrate``):
+   the ASSUMED bench values and the sensor chain fitted, with uncertainties.
+3. Run the same bench with a hidden effect (``other_bench_hidden_runout``)
+   and record it.
+4. Compare the faulty bag with the calibrated model, diagnose (fit every
+   catalogue effect jointly with the nuisances, rank them by evidence), add
+   the verdict's effect; repeat until "no missing effect" (at most
+   ``--rounds``).
+5. Print and write the history of the error as effects are added, the reports
+   with plots, and finally the scenarios' answer keys (read from the scenario
+   files only after the analysis is done; the analysis never sees them).
 
 Results land in ``--out`` (default ``demo_out/<UTC time>/``, with the
 symlink ``demo_out/latest`` to the newest, so a second run keeps the first):
-``bag/``, ``report/`` (Markdown + PNG), ``model_round<N>.yaml``,
-``summary.json``, ``summary.md``.
+``healthy_bag/``, ``bag/``, ``model_calibrated.yaml``, ``report/`` (Markdown +
+PNG), ``model_round<N>.yaml``, ``summary.json``, ``summary.md``.
 """
 import json
 import os
@@ -22,38 +27,43 @@ import time
 
 import yaml
 
-from gear_model.compare import compare, default_model_path
+from gear_bench.analysis_inputs import InputError, load_inputs
+from gear_model.calibration import calibrate
+from gear_model.compare import compare
 from gear_model.diagnosis import diagnose
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError
 
 
 def add_arguments(p):
-    p.add_argument('--scenario', default='hidden_runout',
-                   help='bench scenario with a hidden effect (default: hidden_runout; see config/scenarios/)')
+    p.add_argument('--scenario', default='other_bench_hidden_runout',
+                   help='bench scenario with a hidden effect (default: other_bench_hidden_runout; see '
+                        'config/scenarios/)')
+    p.add_argument('--calibration-scenario', default='other_bench',
+                   help='healthy run of the same bench to calibrate on (default: other_bench)')
     p.add_argument('--model', metavar='MODEL.yaml', default=None,
                    help='the model to start from (default: config/models/paper.yaml)')
     p.add_argument('--out', default=None, metavar='DIR',
                    help='output directory (default demo_out/<UTC time>/, demo_out/latest links to it)')
     p.add_argument('--speed-up', default='max', metavar='X',
-                   help="/clock lockstep factor for the bench run; 'max' = as fast as possible "
+                   help="/clock lockstep factor for the bench runs; 'max' = as fast as possible "
                         "(default), 'realtime' = wall-clock paced without lockstep")
     p.add_argument('--rounds', type=int, default=2, metavar='N',
                    help='diagnose/add rounds at most (default 2: find, then confirm nothing is left)')
     p.add_argument('--bag', default=None, metavar='BAG',
-                   help='skip the bench run and analyse this existing bag instead')
+                   help='skip the faulty bench run and analyse this existing bag instead')
+    p.add_argument('--calibration-bag', default=None, metavar='BAG',
+                   help='skip the healthy bench run and calibrate on this existing bag instead')
 
 
 def _say(text=''):
     print(text, flush=True)
 
 
-def _record(args, bag):
+def _record(args, scenario, bag, what):
     from gear_bench.launcher import Bench, BenchError
     speed_up = None if args.speed_up == 'realtime' else args.speed_up
-    _say('== 1. bench run: scenario %s, recording %s' % (args.scenario, bag))
+    _say('== %s: bench run of scenario %s, recording %s' % (what, scenario, bag))
     started = time.monotonic()
-    bench = Bench(scenario=args.scenario, record=bag, speed_up=speed_up)
+    bench = Bench(scenario=scenario, record=bag, speed_up=speed_up)
     try:
         bench.start()
         bench.wait()
@@ -71,19 +81,12 @@ def _record(args, bag):
             sum(c['received'] for c in counts.values()), missing))
 
 
-def _history_row(label, result):
-    accel = [c.metrics['accel_rms_error_m_s2'] for c in result.conditions]
-    return {'step': label, 'effects': list(result.effects),
-            'dte_rms_error_m': result.dte_rms_error_m,
-            'max_dte_error_pct': result.max_dte_error_pct,
-            'accel_rms_error_m_s2': (sum(a * a for a in accel) / len(accel)) ** 0.5}
-
-
 def _history_table(rows):
     lines = ['%-34s %16s %14s %20s' % ('step', 'DTE RMS err [m]', 'max DTE err [%]', 'accel RMS err [m/s^2]')]
     for r in rows:
-        lines.append('%-34s %16.3e %14.1f %20.3e' % (r['step'], r['dte_rms_error_m'],
-                                                       r['max_dte_error_pct'], r['accel_rms_error_m_s2']))
+        lines.append('%-34s %16.3e %14s %20.3e' % (r['step'], r['dte_rms_error_m'], 'n/a' if r['max_dte_error_pct']
+                                                    is None else '%.1f' % r['max_dte_error_pct'],
+                                                    r['accel_rms_error_m_s2']))
     return '\n'.join(lines)
 
 
@@ -95,9 +98,30 @@ def _answer_key(scenario):
     return {'hidden_effects': plant.get('hidden_effects') or {}, 'overrides': plant.get('overrides') or {}}
 
 
+def _calibrate(args, bag, model_path):
+    """Calibrate on the healthy bag; returns the calibrated model file's path."""
+    _say('== 2. calibrate %s on the healthy run' % (model_path or 'config/models/paper.yaml'))
+    measurement, model, chain, model_path = load_inputs(bag, model_path)
+    started = time.monotonic()
+    cal = calibrate(measurement, model, chain)
+    _say('   fitted in %.1f s (%d model replays)' % (time.monotonic() - started, cal.n_replays))
+    for e in cal.estimates:
+        if e['identified']:
+            _say('   %-44s %.4g +- %.2g %s (was %.4g)' % (e['key'], e['value'], e['uncertainty'], e['unit'],
+                                                      e['prior']))
+    for w in cal.words:
+        if 'not identifiable' in w or 'above the floor' in w or 'at the floor' in w:
+            _say('   ' + w)
+    path = os.path.join(args.out, 'model_calibrated.yaml')
+    calibrated = cal.calibrated_model()
+    calibrated.calibration['bag'] = os.path.abspath(bag)
+    calibrated.to_yaml(path)
+    _say('   wrote %s' % path)
+    return path, cal
+
+
 def run(args):
-    from gear_bench.bag_reader import BagError, load_measurement
-    from gear_bench.commands.compare import write_report
+    from gear_bench.commands.compare import history_rows, write_report
     if args.out is None:
         args.out = os.path.join('demo_out', time.strftime('%Y%m%dT%H%M%SZ', time.gmtime()))
         os.makedirs(args.out)
@@ -107,34 +131,36 @@ def run(args):
         if not os.path.exists(latest):
             os.symlink(os.path.basename(args.out), latest)
     os.makedirs(args.out, exist_ok=True)
+    healthy = args.calibration_bag or os.path.join(args.out, 'healthy_bag')
     bag = args.bag or os.path.join(args.out, 'bag')
-    if args.bag is None:
-        if os.path.exists(bag):
-            raise SystemExit('gear-bench demo: %s exists; remove it or choose another --out' % bag)
-        _record(args, bag)
+    for path, given in ((healthy, args.calibration_bag), (bag, args.bag)):
+        if given is None and os.path.exists(path):
+            raise SystemExit('gear-bench demo: %s exists; remove it or choose another --out' % path)
     try:
-        model_path = args.model or default_model_path()
-        model = GearPairModel.from_yaml(model_path)
-        measurement = load_measurement(bag)
-    except (BagError, ParameterError, FileNotFoundError) as exc:
+        if args.calibration_bag is None:
+            _record(args, args.calibration_scenario, healthy, '1. healthy run')
+        model_path, cal = _calibrate(args, healthy, args.model)
+        if args.bag is None:
+            _record(args, args.scenario, bag, '3. faulty run')
+        measurement, model, chain, model_path = load_inputs(bag, model_path)
+    except InputError as exc:
         raise SystemExit('gear-bench demo: %s' % exc)
     for w in measurement.warnings:
         _say('   warning: ' + w)
 
-    _say('== 2. compare with %s (effects: %s)' % (model_path, ', '.join(model.effect_names)))
-    first = compare(measurement, model)
+    _say('== 4. compare with %s (effects: %s; chain: %s)' % (model_path, ', '.join(model.effect_names), chain.source))
+    first = compare(measurement, model, chain)
     for words in first.words:
         _say('   ' + words)
-    history = [('model', first)]
+    history = [('calibrated model', first)]
     rounds = []
     for n in range(1, args.rounds + 1):
-        _say('== 3.%d diagnose (model effects: %s)' % (n, ', '.join(model.effect_names)))
+        _say('== 4.%d diagnose (model effects: %s)' % (n, ', '.join(model.effect_names)))
         started = time.monotonic()
-        result = diagnose(measurement, model)
+        result = diagnose(measurement, model, chain)
         _say('   %d candidates fitted in %.1f s' % (len(result.candidates), time.monotonic() - started))
         for i, c in enumerate(result.candidates[:3], 1):
-            _say('   #%d %-11s %-24s explains %4.0f %%  %s' % (
-                i, c.kind, c.name, 100 * c.explained_fraction, c.evidence))
+            _say('   #%d %-11s %-24s delta BIC %10.1f  %s' % (i, c.kind, c.name, c.delta_bic, c.evidence))
         _say('   verdict: ' + result.verdict['text'])
         rounds.append({'round': n, 'model_effects': list(model.effect_names), **result.to_json()})
         fixed = next((c.model for c in result.candidates if c.name == result.verdict.get('effect')), None)
@@ -143,30 +169,36 @@ def run(args):
         model = fixed
         path = os.path.join(args.out, 'model_round%d.yaml' % n)
         model.to_yaml(path)
-        history.append(('+' + result.verdict['effect'], compare(measurement, model)))
+        history.append(('+' + result.verdict['effect'], compare(measurement, model, chain)))
         _say('   wrote %s' % path)
 
-    rows = [_history_row(label, r) for label, r in history]
-    _say('== 4. error as effects are added')
+    rows = history_rows(history)
+    _say('== 5. error as effects are added')
     _say(_history_table(rows))
     doc = {'bag': os.path.abspath(bag), 'model': os.path.abspath(model_path)}
     doc.update(history[-1][1].to_json())
     doc['history'] = rows
     write_report(os.path.join(args.out, 'report'), history, measurement, doc, model)
-    key = _answer_key(args.scenario) if args.bag is None else None
-    if key is not None:
-        _say('== answer key (scenario file, read after the diagnosis): hidden %s, overrides %s'
-             % (json.dumps(key['hidden_effects']), json.dumps(key['overrides'])))
+    keys = {}
+    if args.calibration_bag is None:
+        keys['calibration_scenario'] = _answer_key(args.calibration_scenario)
+    if args.bag is None:
+        keys['scenario'] = _answer_key(args.scenario)
+    for what, key in keys.items():
+        _say('== answer key of the %s (scenario file, read after the analysis): bench values %s, hidden %s'
+             % (what.replace('_', ' '), json.dumps(key['overrides']), json.dumps(key['hidden_effects'])))
     summary = {'scenario': args.scenario if args.bag is None else None, 'bag': os.path.abspath(bag),
-               'history': rows, 'rounds': rounds, 'answer_key': key}
+               'calibration_bag': os.path.abspath(healthy), 'calibration': cal.to_json(),
+               'history': rows, 'rounds': rounds, 'answer_keys': keys}
     with open(os.path.join(args.out, 'summary.json'), 'w', encoding='utf-8') as fh:
-        json.dump(summary, fh, indent=2)
+        json.dump(summary, fh, indent=2, default=float)
     with open(os.path.join(args.out, 'summary.md'), 'w', encoding='utf-8') as fh:
-        fh.write('# gear_bench demo\n\nbag `%s`\n\n```\n%s\n```\n\n' % (bag, _history_table(rows)))
+        fh.write('# gear_bench demo\n\ncalibrated on `%s`, diagnosed `%s`\n\n```\n%s\n```\n\n'
+                 % (healthy, bag, _history_table(rows)))
         for r in rounds:
             fh.write('- round %d: %s\n' % (r['round'], r['verdict']['text']))
-        if key is not None:
-            fh.write('\nanswer key: hidden effects `%s`\n' % json.dumps(key['hidden_effects']))
+        for what, key in keys.items():
+            fh.write('\nanswer key (%s): bench values `%s`, hidden effects `%s`\n' % (
+                what, json.dumps(key['overrides']), json.dumps(key['hidden_effects'])))
     _say('wrote %s/{summary.json,summary.md,report/}' % args.out)
     return 0
-
