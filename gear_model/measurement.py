@@ -23,8 +23,8 @@ ENCODER_ZERO_AT_REST = 'at_rest'
 #: position, so the DTE's mean (and the maximum DTE) and the mesh phase are not known.
 ENCODER_ZERO_UNDER_LOAD = 'under_load'
 #: A condition is steady once its mean DTE stays within this of its final value [m]
-#: (a larger step within a condition leaks into the lowest shaft orders of its TSA).
-DRIFT_TOLERANCE_M = 5.0e-7
+#: (a step of 4.5 um within a condition left 1.4e-7 m at wheel order 1 of its TSA, 2x its floor).
+DRIFT_TOLERANCE_M = 1.5e-6
 #: Band of that mean, as a fraction of the wheel frequency (below every shaft order).
 DRIFT_BAND_WHEEL_ORDERS = 0.3
 #: Below these the first 10 ms count as "at rest": input speed [rpm], torques [N m].

@@ -28,7 +28,7 @@ from scipy.integrate import solve_ivp
 from numba import njit
 
 from gear_model.dynamics import (BRAKE_SPEED_SCALE_RAD_S, CHANNELS,
-                                 DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, SimulationResult,
+                                 DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, FRICTION_REGULARISATION_M_S, SimulationResult,
                                  _deriv, pack_spec, static_rolling_state)
 
 __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
@@ -37,7 +37,7 @@ __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
 @njit(cache=True)
 def _compiled_rhs(t, y, P, kp, ftab, te, drive, load, wref, thref0, loop):
     a1, b1, c1, d1, _, _, _, _, _ = _deriv(y[0], y[1], y[2], y[3], y[4], y[5], t, P, kp, ftab,
-                                           te, drive, load, wref, thref0, loop)
+                                           te, drive, load, wref, thref0, 0.0, loop)
     out = np.empty(6)
     out[0] = y[2]
     out[1] = y[3]
@@ -146,7 +146,7 @@ class ReferenceRHS:
             for kj, n1c in pairs:                    # He, Gunda & Singh 2007
                 fj = force * kj / k
                 vs = w1 * n1c - w2 * (self.loa - n1c)
-                sgn = 0.0 if vs == 0.0 else math.copysign(1.0, vs)
+                sgn = math.tanh(vs / FRICTION_REGULARISATION_M_S)     # the kernel's regularised sgn
                 tf1 -= self.mu * fj * sgn * n1c
                 tf2 += self.mu * fj * sgn * (self.loa - n1c)
         tout = self.load * math.tanh(w2 / BRAKE_SPEED_SCALE_RAD_S)
