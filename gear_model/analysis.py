@@ -435,6 +435,11 @@ def shaft_tsas(time_s, pinion_angle_rad, wheel_angle_rad, signals, sample_rate_h
                max_mesh_harmonic=4, samples_per_tooth=64, counts_per_rev=ENCODER_COUNTS_PER_REV):
     """:func:`shaft_tsa` of several signals sharing one smoothing of the encoder angles.
 
+    With ``counts_per_rev`` None the angles are exact (a model's): used as
+    they are, without smoothing; each ShaftTsa's ``synchronous_max`` is then
+    the band-limited signal's maximum and its ``asynchronous_rms`` 0 (a model
+    has no noise).
+
     Returns
     -------
     list of ShaftTsa
@@ -451,14 +456,22 @@ def shaft_tsas(time_s, pinion_angle_rad, wheel_angle_rad, signals, sample_rate_h
     if t.size <= 2 * trim + 2:
         raise ParameterError('time_s', '%d samples' % t.size, 'more than %d samples' % (2 * trim + 2))
     keep = slice(trim, t.size - trim)
-    th1 = smooth_encoder_angle(pinion_angle_rad, fs, cutoff, counts_per_rev)[keep]
-    th2 = smooth_encoder_angle(wheel_angle_rad, fs, cutoff, counts_per_rev)[keep]
+    exact = counts_per_rev is None
+    if exact:
+        th1 = _finite_1d('pinion_angle_rad', pinion_angle_rad)[keep]
+        th2 = _finite_1d('wheel_angle_rad', wheel_angle_rad)[keep]
+    else:
+        th1 = smooth_encoder_angle(pinion_angle_rad, fs, cutoff, counts_per_rev)[keep]
+        th2 = smooth_encoder_angle(wheel_angle_rad, fs, cutoff, counts_per_rev)[keep]
     f2 = shaft_frequency_hz(t[keep], th2)
     out = []
     for x in signals:
         xf = lowpass_zero_phase(x, fs, cutoff)[keep]
         pin = time_synchronous_average(th1, xf, z1 * samples_per_tooth)
         whl = time_synchronous_average(th2, xf, z2 * samples_per_tooth)
+        if exact:
+            out.append(ShaftTsa(pin, whl, cutoff, f1, f2, float(np.std(xf)), float(np.mean(xf)), float(xf.max()), 0.0))
+            continue
         wheel_extra = Tsa(whl.angle_rad, without_mesh_orders(whl.mean, z2), whl.n_revolutions, 0.0)
         sync = _along(pin, th1) + _along(wheel_extra, th2)
         out.append(ShaftTsa(pin, whl, cutoff, f1, f2, float(np.std(xf)), float(np.mean(xf)),

@@ -20,6 +20,7 @@ bench recorded in the bag (topic ``daq/sensor_parameters``, published by the
 sensor nodes), else the documented defaults of the sensor models
 (docs/nodes.md) with a warning.
 """
+import functools
 import inspect
 import json
 import math
@@ -180,11 +181,18 @@ class MeasurementChain:
                                                    float(sample_rate_hz), np.asarray(frequency_hz, dtype=float))
 
 
-def _mode_response(resonance_hz, damping_ratio, sample_rate_hz, frequency_hz):
+@functools.lru_cache(maxsize=256)
+def _discrete_mode(resonance_hz, damping_ratio, sample_rate_hz):
+    """ZOH discretisation (b, a) of the mount mode (a matrix exponential: cached per mode)."""
     w = 2.0 * math.pi * resonance_hz
     num, den, _ = signal.cont2discrete(([w * w], [1.0, 2.0 * damping_ratio * w, w * w]),
                                        1.0 / sample_rate_hz, method='zoh')
-    _, h = signal.freqz(np.ravel(num), np.ravel(den), worN=np.atleast_1d(frequency_hz), fs=sample_rate_hz)
+    return np.ravel(num), np.ravel(den)
+
+
+def _mode_response(resonance_hz, damping_ratio, sample_rate_hz, frequency_hz):
+    b, a = _discrete_mode(resonance_hz, damping_ratio, sample_rate_hz)
+    _, h = signal.freqz(b, a, worN=np.atleast_1d(frequency_hz), fs=sample_rate_hz)
     return h.reshape(np.shape(frequency_hz))
 
 

@@ -295,8 +295,10 @@ class GearPairModel:
         self._spec_cache = {}
 
     def _derived(self, params, effects, overrides):
-        """A new model with other physics, the same chain and calibration record."""
-        return GearPairModel(params, effects, self._gear_pair_path, overrides, self.sensors, self.calibration)
+        """A new model with other physics, the same chain and calibration record (already validated)."""
+        model = GearPairModel(params, effects, self._gear_pair_path, overrides)
+        model.sensors, model.calibration = self.sensors, self.calibration
+        return model
 
     # ---- construction --------------------------------------------------------
     @classmethod

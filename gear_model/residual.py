@@ -195,7 +195,8 @@ class Residual:
             self._orders.append(t.measured.orders)
         self._z_ratio = z1 / z2
 
-    def _path(self, chain, index, signal, shaft):
+    def path(self, chain, index, signal, shaft):
+        """The chain's response at the orders of one block (1 for the DTE)."""
         f = self.targets[index].measured.frequencies_hz(shaft)
         return chain.accel_response(f, self.sample_rate_hz) if signal == 'accel' else np.ones(f.size)
 
@@ -228,7 +229,7 @@ class Residual:
             delta = (t.measured.dte_mean_m - mean) / rb2
             for signal, shaft in BLOCKS:
                 x = t.measured.spectra[signal, shaft]
-                p = self._path(chain, i, signal, shaft) * sig.spectra[signal, shaft]
+                p = self.path(chain, i, signal, shaft) * sig.spectra[signal, shaft]
                 terms.append((i, signal, shaft, x, p, self.weights[i][signal, shaft], delta))
 
         # the nuisances are set by the mesh harmonics alone (pinion orders k z1): an effect at shaft
@@ -448,25 +449,40 @@ def order_family(order, z):
 
 
 def family_chi2(evaluation, comparison, span='full'):
-    """Chi-square of the residual per order family, over all conditions and both signals.
+    """Chi-square of the residual per order family, over all conditions, each order judged by the
+    sensor that sees it best.
+
+    At one order the DTE and the acceleration measure one motion (the
+    acceleration is ``-omega^2`` the DTE, through the path ``a H``); each order
+    counts the signal with the smaller noise referred to the DTE
+    (``sigma_accel / (|a H| omega^2)`` against ``sigma_dte``): the encoders below
+    ~200 Hz, the accelerometer above, where the encoders' counting error is
+    larger than any motion the accelerometer does not see.
 
     Returns
     -------
     list of dict
         ``{'family': label, 'chi2', 'dof', 'z_score', 'above_floor'}`` (``z = (chi2 - dof) /
-        sqrt(2 dof)``; ``above_floor``: ``FAMILY_Z_LIMIT``, ``FAMILY_RATIO_LIMIT``), largest ``z`` first; labels ``'mesh harmonics'``, ``'pinion order n'``,
-        ``'wheel order n'``, ``'torque balance'``.
+        sqrt(2 dof)``; ``above_floor``: ``FAMILY_Z_LIMIT``, ``FAMILY_RATIO_LIMIT``), largest ``z``
+        first; labels ``'mesh harmonics'``, ``'pinion order n'``, ``'wheel order n'``,
+        ``'torque balance'``.
     """
     g = comparison.geometry
     rows = {}
     residual = comparison.residuals[span]
     for i, t in enumerate(residual.targets):
-        for signal, shaft in BLOCKS:
+        for shaft in ('pinion', 'wheel'):
             z = g.z1 if shaft == 'pinion' else g.z2
             orders = t.measured.orders[shaft]
-            w = residual.weights[i][signal, shaft]
-            chi = np.abs(evaluation.residual[i][signal, shaft]) ** 2 * w
-            for order, value in zip(orders, chi):
+            omega = 2.0 * math.pi * t.measured.frequencies_hz(shaft)
+            path = np.abs(residual.path(comparison.chain, i, 'accel', shaft)) * max(evaluation.accel_gain_scale,
+                                                                                  1e-12)
+            chi = {s: np.abs(evaluation.residual[i][s, shaft]) ** 2 * residual.weights[i][s, shaft]
+                   for s in ('dte', 'accel')}
+            dte_sd = np.sqrt(2.0 / residual.weights[i]['dte', shaft])
+            accel_as_dte_sd = np.sqrt(2.0 / residual.weights[i]['accel', shaft]) / (path * omega ** 2)
+            best = np.where(accel_as_dte_sd < dte_sd, chi['accel'], chi['dte'])
+            for order, value in zip(orders, best):
                 f = order_family(order, z)
                 label = 'mesh harmonics' if f == 0 else '%s order %d' % (shaft, f)
                 c, n = rows.get(label, (0.0, 0))

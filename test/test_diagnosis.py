@@ -67,6 +67,9 @@ NOT_IDENTIFIABLE = {
     ('input_shaft_compliance', 'shaft_stiffness_n_m_per_rad'):
         'k_s trades against the unidentified I_m (f_s^2 = k_s (1/I_m + 1/I_p)) and the calibrated I_p: '
         'the mode frequency f_s is what the bag pins (checked)',
+    ('input_shaft_compliance', 'damping_ratio'):
+        'zeta = c_s / (2 sqrt(k_s I_m I_p / (I_m + I_p))) carries the k_s, I_m trade-off: the shaft\'s '
+        'damping coefficient c_s is what the bag pins (checked)',
 }
 
 
@@ -196,7 +199,7 @@ def _assert_close(name, fitted, truth):
 
 
 def test_hidden_effect_parameters_within_25_percent(hidden):
-    name, effect, truth, result, *_ = hidden
+    name, effect, truth, result, _, model, _ = hidden
     fitted = next(c for c in result.candidates if c.name == effect).parameters
     weak = []
     for key, value in truth.items():
@@ -215,6 +218,9 @@ def test_hidden_effect_parameters_within_25_percent(hidden):
         spec = result.best.model.build_spec(10.0, 600.0)
         f_fit, f_true = cls(**fitted).natural_frequency_hz(spec), cls(**truth).natural_frequency_hz(spec)
         _assert_close('shaft mode frequency [Hz]', f_fit, f_true)
+        c_fit, c_true = (model.with_effect(effect, **p).build_spec(10.0, 600.0).shaft_damping_n_m_s_per_rad
+                         for p in (fitted, truth))
+        _assert_close('shaft damping coefficient [N m s/rad]', c_fit, c_true)
     if weak:
         pytest.xfail('; '.join(weak))
 
