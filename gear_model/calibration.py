@@ -39,6 +39,8 @@ __all__ = ['CalibrationParameter', 'PARAMETERS', 'Calibration', 'calibrate', 'ap
 #: The model's relative uncertainty before any calibration: DTE, and acceleration (the mount's
 #: mode anywhere in 1.5-10 kHz changes the path's gain at 4 fm by up to ~30 %).
 DEFAULT_TOLERANCE = {'dte': 0.03, 'accel': 0.3}
+#: ... and while a calibration fits the chain (the path is then a parameter, not an uncertainty).
+CALIBRATION_TOLERANCE = {'dte': 0.03, 'accel': 0.03}
 #: Smallest relative uncertainty a calibration claims.
 MIN_TOLERANCE = 0.02
 #: Screening: a parameter whose prior sd the bag would shrink by less than this factor is not fitted.
@@ -332,7 +334,7 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
     """
     # the torque balance of a healthy run defines the meters: its floor is the meters' noise only;
     # the accelerometer's path gain is linear: profiled in closed form at every evaluation
-    comparison = Comparison(measurement, model, chain, DEFAULT_TOLERANCE, accel_gain_sd=UNCALIBRATED_ACCEL_GAIN_SD,
+    comparison = Comparison(measurement, model, chain, CALIBRATION_TOLERANCE, accel_gain_sd=UNCALIBRATED_ACCEL_GAIN_SD,
                             torque_covariance=np.zeros((4, 4)), window_wheel_revolutions=window_wheel_revolutions)
     before = comparison.evaluate(model, chain)[0]
     free = free_parameters(model, chain, [p for p in parameters if p.key != GAIN_KEY])
@@ -351,7 +353,7 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
     gain_sd = cal_chain.value(GAIN_KEY) * profiled.accel_gain_scale_sd
     cal_chain = cal_chain.with_values({GAIN_KEY: gain})
     # judged on floors of the calibrated model's own motion (the encoders' counting error depends on it)
-    judged = Comparison(measurement, cal_model, cal_chain, DEFAULT_TOLERANCE, accel_gain_sd=0.0,
+    judged = Comparison(measurement, cal_model, cal_chain, CALIBRATION_TOLERANCE, accel_gain_sd=0.0,
                         torque_covariance=np.zeros((4, 4)), window_wheel_revolutions=window_wheel_revolutions)
     after = judged.evaluate(cal_model, cal_chain)[0]
     estimates = [{'key': GAIN_KEY, 'unit': '-', 'prior': chain.value(GAIN_KEY), 'prior_sd': _prior_sd(GAIN_KEY),

@@ -424,23 +424,24 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     null_eval = comparison.evaluate(problem.build(None, null_values))[0]
     null_cost = null_fit.cost + null_fit.prior_cost
     n_data = null_fit.n_data
-    window_null = problem.residual(None, 'window')
-    window_null_cost = window_null.total_cost(null_values)
+    # the sweeps hold the nuisances at their prior centres (the calibration): the null's fitted
+    # values may have been dragged by the effect the model lacks
+    centres = {p.name: p.prior_centre for p in problem.nuisance}
+    window_null_cost = problem.residual(None, 'window').total_cost(centres)
     if hypotheses is None:
         hypotheses = effect_hypotheses(model) + [recalibration_hypothesis(model, chain)]
     teeth = _suspect_wheel_teeth(null_eval, comparison)
     swept = []
     for hypothesis in hypotheses:
         hypothesis = _with_tooth_guesses(hypothesis, teeth)
-        residual = problem.residual(hypothesis, 'window', fixed_nuisance=null_values)
-        values = dict(sweep(residual), **null_values)
-        swept.append((residual.total_cost(values) + (window_null_cost - window_null(null_values)[0]),
-                      hypothesis, values, residual.n_evaluations))
+        residual = problem.residual(hypothesis, 'window', fixed_nuisance=centres)
+        values = dict(sweep(residual), **centres)
+        swept.append((residual.total_cost(values), hypothesis, values, residual.n_evaluations))
     swept.sort(key=lambda item: item[0])
     candidates = []
     for rank, (cost, hypothesis, values, n_sweep) in enumerate(swept):
         k = len([p for p in hypothesis.free])
-        if rank < REFINED_HYPOTHESES and cost < window_null_cost:
+        if rank < REFINED_HYPOTHESES:
             fit, n_fit = problem.fit(hypothesis, values)
             fitted = problem.build(hypothesis, fit.values)
             after_eval = comparison.evaluate(fitted)[0]

@@ -63,7 +63,8 @@ __all__ = ['CHANNELS', 'SimulationResult', 'PlantStepper', 'simulate', 'OMEGA_H_
 
 #: Per-sample output channels (docs/design.md), column order of PlantStepper.advance.
 #: contact_state: +1 driving flank, 0 separated (inside the backlash), -1 back flank;
-#: motor_angle = pinion_angle unless input_shaft_compliance is on.
+#: motor_angle = pinion_angle unless input_shaft_compliance is on; dte_accel is the mesh
+#: acceleration as the DAQ samples it (mean over +-1 sample, PlantStepper._sampled_acceleration).
 CHANNELS = ('pinion_angle[rad]', 'wheel_angle[rad]', 'pinion_speed[rad/s]',
             'wheel_speed[rad/s]', 'motor_angle[rad]', 'dte[m]', 'dte_accel[m/s^2]',
             'mesh_force[N]', 'mesh_stiffness[N/m]', 'contact_state[-]',
@@ -563,6 +564,7 @@ class PlantStepper:
         self.time_s = 0.0
         self.angle_lock = bool(angle_lock)
         self._thref = np.zeros(2)       # [reference angle, integral of the angle error]
+        self._v_last = None             # mesh speed at the last output sample (sampled acceleration)
         self._loop_on = False
         self.set_operating_point(input_torque_nm, pinion_speed_rpm)
         omega1 = self.pinion_speed_rpm * math.pi / 30.0
@@ -581,10 +583,12 @@ class PlantStepper:
             self.spec, self.sample_rate_hz, self.speed_loop_bandwidth_hz)
 
     def get_state(self):
-        """Dict of the state (STATE_KEYS, ``speed_reference_angle_rad``, ``time_s``)."""
+        """Dict of the state (STATE_KEYS, ``speed_reference_angle_rad``, ``angle_error_integral_rad_s``,
+        ``last_mesh_speed_m_s`` (None at a run's start), ``speed_loop_on``, ``time_s``)."""
         state = {k: float(v) for k, v in zip(STATE_KEYS, self._y)}
         state['speed_reference_angle_rad'] = float(self._thref[0])
         state['angle_error_integral_rad_s'] = float(self._thref[1])
+        state['last_mesh_speed_m_s'] = self._v_last      # None at the start of a run
         state['speed_loop_on'] = self._loop_on
         state['time_s'] = self.time_s
         return state
@@ -592,7 +596,7 @@ class PlantStepper:
     def set_state(self, state):
         """Restore a state from :meth:`get_state` (unknown keys raise ParameterError)."""
         known = set(STATE_KEYS) | {'speed_reference_angle_rad', 'angle_error_integral_rad_s', 'speed_loop_on',
-                                   'time_s'}
+                                   'time_s', 'last_mesh_speed_m_s'}
         for key in state:
             if key not in known:
                 raise ParameterError('state.' + str(key), state[key], 'one of ' + ', '.join(sorted(known)))
@@ -607,6 +611,9 @@ class PlantStepper:
             self._loop_on = bool(state['speed_loop_on'])
         if 'time_s' in state:
             self.time_s = float(state['time_s'])
+        # the sampled acceleration's memory: given, or none (a new state is a new start)
+        last = state.get('last_mesh_speed_m_s')
+        self._v_last = None if last is None else _number('state.last_mesh_speed_m_s', last, -1e6, 1e6, 'm/s')
 
     def warm_up(self):
         """Load (or compile) the numba kernel now, on a copy of the state: the state is unchanged.
@@ -660,8 +667,36 @@ class PlantStepper:
         if not np.all(np.isfinite(self._y)):
             raise FloatingPointError('the integration diverged (non-finite state); '
                                      'reduce the RK4 step (substeps) or check the parameters')
+        self._sampled_acceleration(out)
         self.time_s += n / self.sample_rate_hz
         return out
+
+    def _sampled_acceleration(self, out):
+        """``dte_accel`` as the DAQ samples it: the mean over +-1 sample, ``(v[s+1] - v[s-1]) / 2 dt``
+        of the mesh speed ``v = rb1 w1 - rb2 w2``.
+
+        A point sample of the mesh acceleration would alias its high mesh harmonics (the
+        stiffness table's kinks give corners): at 600 rpm the 238th, at 49.98 kHz, folds onto
+        20 Hz, pinion order 2 and its sidebands. Averaged over two samples (the DAQ's
+        anti-aliasing, nulls at fs/2 and fs) the passband is kept within 0.2 % at 840 Hz.
+        The first sample of a run has no predecessor: one-sided there.
+        """
+        if out.shape[0] == 0:
+            return
+        g = self.spec.geometry
+        v = g.rb1 * out[:, 2] - g.rb2 * out[:, 3]
+        v_end = g.rb1 * self._y[2] - g.rb2 * self._y[3]
+        fs = self.sample_rate_hz
+        after = np.append(v[1:], v_end)
+        if self._v_last is None:
+            before = np.concatenate([[v[0]], v[:-1]])
+            scale = np.full(v.size, 0.5 * fs)
+            scale[0] = fs
+        else:
+            before = np.concatenate([[self._v_last], v[:-1]])
+            scale = 0.5 * fs
+        out[:, 6] = (after - before) * scale
+        self._v_last = float(v[-1])
 
 
 def simulate(model, duration_s, pinion_speed_rpm, input_torque_nm, sample_rate_hz=50_000, *,

@@ -100,7 +100,7 @@ class Replay:
         return float(np.mean(self.input_torque_nm) - np.mean(self.output_torque_nm) / self.gear_ratio)
 
 
-def replay(model, measurement, segment, chain):
+def replay(model, measurement, segment, chain, refinement=1):
     """Drive ``model`` with the measured inputs of ``segment`` (module docstring).
 
     Parameters
@@ -110,6 +110,8 @@ def replay(model, measurement, segment, chain):
     segment : gear_model.measurement.Segment
     chain : gear_model.chain.MeasurementChain
         Torque-meter offsets and spans applied to the measured torques.
+    refinement : int
+        RK4 steps per sample x this (>1: to measure the integrator's own error).
 
     Returns
     -------
@@ -132,6 +134,10 @@ def replay(model, measurement, segment, chain):
     stepper = PlantStepper(model, fs, input_torque_nm=max(input_torque, 1e-3),
                            pinion_speed_rpm=segment.pinion_speed_rpm,
                            initial_pinion_angle_rad=float(theta_ref[0]), angle_lock=True)
+    if refinement != 1:
+        stepper = PlantStepper(model, fs, input_torque_nm=max(input_torque, 1e-3),
+                               pinion_speed_rpm=segment.pinion_speed_rpm, substeps=stepper.substeps * refinement,
+                               initial_pinion_angle_rad=float(theta_ref[0]), angle_lock=True)
     plant = stepper.advance(theta_ref.size, drive_ff, load, speed_ref)[pre:]
     out = Replay(time_s=m.time_s[sl], sample_rate_hz=fs,
                  pinion_angle_rad=plant[:, _COL['pinion_angle']], wheel_angle_rad=plant[:, _COL['wheel_angle']],

@@ -47,7 +47,8 @@ from scipy.optimize import minimize_scalar
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError
 from gear_model.replay import replay
-from gear_model.signature import BLOCKS, measured_signature, model_signature, noise_floor, quantization_floor
+from gear_model.signature import (BLOCKS, integration_floor, measured_signature, model_signature, noise_floor,
+                                  quantization_floor)
 
 __all__ = ['ConditionTarget', 'Evaluation', 'Residual', 'Comparison', 'loss_torque_sd_nm', 'PHASE_GRID_POINTS',
            'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM', 'FAMILY_Z_LIMIT', 'FAMILY_RATIO_LIMIT',
@@ -329,7 +330,9 @@ class Comparison:
     measured signature on the whole condition and on a fit window (its first
     ``window_wheel_revolutions``), the measured noise, and the base model's
     replay (its prediction sets the tolerance weights; its motion, the
-    encoders' counting error, :func:`gear_model.signature.quantization_floor`).
+    encoders' counting error, :func:`gear_model.signature.quantization_floor`;
+    a replay with twice the RK4 steps, the model's discretisation error,
+    :func:`gear_model.signature.integration_floor`).
     :meth:`evaluate` replays a model (cached) and returns its
     :class:`Evaluation`.
 
@@ -373,12 +376,16 @@ class Comparison:
             full_sig = measured_signature(measurement, measurement.segment_slice(seg), g)
             noise = noise_floor(measurement, seg, g, full_sig)
             rep = self._replay(model, chain, seg)
+            refined = replay(model, measurement, seg, chain, refinement=2)
+            self.n_replays += 1
             for span, part in (('full', seg), ('window', window)):
                 sig = full_sig if part is seg else measured_signature(measurement, measurement.segment_slice(part), g)
                 scale = full_sig.n_revolutions('pinion') / sig.n_revolutions('pinion')
-                counting = quantization_floor(rep, g, measurement.counts_per_rev,
-                                              slice(0, np.searchsorted(rep.time_s, part.stop_s)))
-                variance = {b: np.maximum(noise.variance[b] * scale, counting[b]) for b in noise.variance}
+                within = slice(0, np.searchsorted(rep.time_s, part.stop_s))
+                counting = quantization_floor(rep, g, measurement.counts_per_rev, within)
+                numerical = integration_floor(rep, refined, g, within)
+                variance = {b: np.maximum(noise.variance[b] * scale, counting[b]) + numerical[b]
+                            for b in noise.variance}
                 sl = measurement.segment_slice(part)
                 t_in, t_out = float(np.mean(measurement.input_torque_nm[sl])), float(np.mean(measurement.output_torque_nm[sl]))
                 sd = loss_torque_sd_nm(chain, self.torque_covariance, t_in, t_out, g.z1, g.z2)

@@ -18,7 +18,8 @@ so half the power of their difference, smoothed over bands of orders, is the
 noise of a half's TSA; it falls as 1/revolutions for the whole condition.
 The encoders' counting error is estimated apart
 (:func:`quantization_floor`, the model is compared unquantized) and the
-larger of the two is the floor of each order.
+larger of the two is the floor of each order, to which the model's own
+discretisation error is added (:func:`integration_floor`).
 """
 import math
 from dataclasses import dataclass, replace
@@ -28,7 +29,8 @@ import numpy as np
 from gear_model import analysis as an
 
 __all__ = ['DTE_MESH_HARMONICS', 'BLOCKS', 'Signature', 'measured_signature', 'model_signature',
-           'NoiseFloor', 'noise_floor', 'quantization_floor', 'aligned_wheel_revolutions', 'shifted_tsa_mean']
+           'NoiseFloor', 'noise_floor', 'quantization_floor', 'integration_floor', 'aligned_wheel_revolutions',
+           'shifted_tsa_mean']
 
 #: Mesh harmonics kept in the DTE and acceleration bands.
 DTE_MESH_HARMONICS = 4
@@ -252,6 +254,28 @@ def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws
                                  exact.orders[block[1]], z)
             floor[block] = np.maximum(floor[block], power)
     return floor
+
+
+def integration_floor(replay, refined, geometry, part=slice(None)):
+    """The model's own discretisation error, per order (family mean): a replay minus the same
+    replay with more RK4 steps per sample.
+
+    The fixed-step integrator crosses the kinks of the pair stiffness table
+    (engagement, off-line meshing ramps) at a phase of the 50 kHz sample grid
+    that repeats every revolution (at 600 rpm it cycles twice per revolution:
+    an acceleration of ~1e-4 of the mesh harmonics at pinion order 2 and its
+    sidebands). The bench's data have an error like it that the model cannot
+    predict (another phase, another simulator), so it is a floor, not a
+    prediction.
+
+    Returns
+    -------
+    dict
+        (signal, shaft) -> variance per order.
+    """
+    a, b = model_signature(replay, geometry, part), model_signature(refined, geometry, part)
+    return {block: _family_mean(np.abs(a.spectra[block] - b.spectra[block]) ** 2, a.orders[block[1]],
+                                geometry.z1 if block[1] == 'pinion' else geometry.z2) for block in BLOCKS}
 
 
 def _family_mean(power, orders, z):
