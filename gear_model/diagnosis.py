@@ -451,15 +451,17 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
             after = _errors(after_eval, n_cond)
             eligible = _raises_no_error(before, after, floors)
             values, uncertainty, n_rep = fit.values, fit.uncertainty, n_sweep + n_fit
+            mesh_phase = after_eval.mesh_phase_rad
         else:
             n_window = comparison.evaluate(model, span='window')[0].dof
             delta_bic = window_null_cost - cost - k * math.log(n_window)
             explained = _explained(window_null_cost, cost, n_window)
             after, eligible, uncertainty, n_rep = None, False, {p.name: None for p in hypothesis.free}, n_sweep
             fitted = problem.build(hypothesis, values)
+            mesh_phase = null_eval.mesh_phase_rad
         own = {p.name: values[p.name] for p in hypothesis.free}
         nuisance = {p.name: values.get(p.name, null_values[p.name]) for p in problem.nuisance}
-        nuisance['mesh_phase_rad'] = null_eval.mesh_phase_rad
+        nuisance['mesh_phase_rad'] = mesh_phase     # the candidate's own: an effect at the mesh orders moves it
         candidates.append(Candidate(
             kind=hypothesis.kind, name=hypothesis.name, parameters=_reported(hypothesis, own),
             uncertainty={p.name: uncertainty.get(p.name) for p in hypothesis.free}, nuisance=nuisance,
@@ -475,9 +477,15 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
                      residual_to_floor_ratio=null_eval.ratio, families=tuple(families), words=words,
                      warnings=tuple(measurement.warnings) + tuple(comparison.warnings),
                      n_simulations=comparison.n_replays,
-                     mesh_phase_rad=null_eval.mesh_phase_rad,
+                     mesh_phase_rad=_verdict_mesh_phase(candidates, verdict, null_eval),
                      settings={'calibrated': settings['calibrated'], 'tolerance': settings['tolerance'],
                                'accel_gain_sd': settings['accel_gain_sd'], 'chain': chain.source})
+
+
+def _verdict_mesh_phase(candidates, verdict, null_eval):
+    """The mesh phase of the verdict's candidate (its phases and teeth are relative to it), else the null's."""
+    chosen = next((c for c in candidates if c.name == verdict.get('effect')), None)
+    return chosen.nuisance['mesh_phase_rad'] if chosen is not None else null_eval.mesh_phase_rad
 
 
 def _reported(hypothesis, own):

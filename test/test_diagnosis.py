@@ -160,6 +160,8 @@ def _in_model_frame(effect, truth, angle, mesh_phase):
         out['phase_rad'] = truth['phase_rad'] + shift * 21 / 37
     elif effect == 'tooth_defect':
         out['wheel_tooth'] = (truth['wheel_tooth'] - _n_pitches(angle, mesh_phase)) % 37
+    elif effect == 'profile_error':
+        out['phases_rad'] = tuple(p + (k + 1) * 21 * shift for k, p in enumerate(truth['phases_rad']))
     return out
 
 
@@ -174,7 +176,8 @@ def hidden(request, bench, tmp_path_factory):
     start = ('rest', 'rolling')[(index + (name == 'two_loads')) % 2]
     measurement, angle = _record(tmp_path_factory, bench, {effect: truth}, seed=seed, start=start)
     result = diagnose(measurement, model, chain)
-    # the encoders' zero: the fitted mesh phase is where the plant's teeth were (mod one pitch)
+    # the encoders' zero: the mesh phase fitted with the verdict is where the plant's teeth were
+    # (mod one pitch; the null's can be off when the hidden effect moves the mesh harmonics)
     offset = (angle - result.mesh_phase_rad) / PITCH_RAD
     assert abs(offset - round(offset)) < 0.02, (angle, result.mesh_phase_rad)
     return name, effect, _in_model_frame(effect, truth, angle, result.mesh_phase_rad), result, measurement, \
