@@ -20,7 +20,8 @@ range of each override (``--params-file`` or ``-p``) and refuses overrides of
 parameters the node does not have, raising :class:`NodeParameterError` whose
 message names the parameter, the value and the valid range. ``run_node`` turns
 that into a one-line error on stderr and exit code 2, and turns SIGINT/SIGTERM
-into a clean shutdown with exit code 0 (no traceback).
+into a clean shutdown with exit code 0 (no traceback), a second signal during the
+shutdown included.
 """
 import math
 import os
@@ -46,7 +47,7 @@ from std_msgs.msg import Float64MultiArray, String
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
 
-__all__ = ['ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node',
+__all__ = ['ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node', 'ignore_stop_signals',
            'resolve_config_path', 'time_msg', 'diagnostic_array', 'OK', 'WARN', 'ERROR',
            'EXIT_PARAMETER_ERROR', 'TYPED_QOS', 'BENCH_NODES', 'build_physics', 'SensorNode', 'last_sample_ns']
 
@@ -159,6 +160,8 @@ class ParamSpec:
         key = self.type_key
         if key is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
+        if key in ('str[]', 'float[]') and value is None:
+            value = []          # '-p name:=[]' arrives untyped
         if key == 'float[]':
             value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
                      for v in value] if isinstance(value, (list, tuple)) else value
@@ -366,7 +369,20 @@ def run_node(node_class, args=None):
             node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown()
+        ignore_stop_signals()
     return code
+
+
+def ignore_stop_signals():
+    """Ignore SIGINT and SIGTERM from here on: the process is on its way out.
+
+    Python's finalization puts the handlers it installed back to SIG_DFL, so a
+    second Ctrl-C in the ~0.3 s of interpreter and DDS teardown (``ros2
+    launch`` forwards one) would kill the process with rc 130 / -2; ignored
+    handlers it leaves alone.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
 
 
 def build_physics(node, factory, *args, **kwargs):

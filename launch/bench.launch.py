@@ -15,10 +15,10 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+# the suite, its start order and gear_pair's start gates: one source with `gear-bench up`
+from gear_bench.launcher import PROGRAM_NODES, SUITE, start_gates
+
 PACKAGE = 'gear_bench'
-#: start order as in gear_bench.launcher.SUITE (gear_pair gates its start on its subscribers)
-SUITE = ('servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer', 'analyzer', 'gear_pair')
-PROGRAM_NODES = ('gear_pair', 'servo_drive', 'brake')
 
 
 def _nodes(context):
@@ -33,20 +33,22 @@ def _nodes(context):
     lockstep = speed_up != ''
     actions = []
     record = LaunchConfiguration('record').perform(context).lower() == 'true'
+    with_truth = record and LaunchConfiguration('with_truth').perform(context).lower() == 'true'
     if record:
         actions.append(Node(
             package=PACKAGE, executable='recorder', name='recorder', namespace=namespace, output='screen',
             parameters=[params_file, {
                 'bag_path': LaunchConfiguration('bag').perform(context),
-                'record_truth': LaunchConfiguration('with_truth').perform(context).lower() == 'true',
-                'use_sim_time': lockstep}],
+                'record_truth': with_truth, 'use_sim_time': lockstep}],
             sigterm_timeout='20'))
     for node in SUITE:
         overrides = {'use_sim_time': lockstep}
         if node in PROGRAM_NODES:
             overrides['scenario'] = scenario
-        if node == 'gear_pair' and lockstep:
-            overrides['speed_up'] = 0.0 if speed_up == 'max' else float(speed_up)
+        if node == 'gear_pair':
+            overrides['start_subscribers'] = start_gates(SUITE, recorder=record, with_truth=with_truth)
+            if lockstep:
+                overrides['speed_up'] = 0.0 if speed_up == 'max' else float(speed_up)
         actions.append(Node(package=PACKAGE, executable=node, name=node, namespace=namespace,
                             output='screen', parameters=[params_file, overrides]))
     return actions

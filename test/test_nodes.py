@@ -226,6 +226,12 @@ def test_every_node_exits_cleanly_on_sigint_and_sigterm(run):
         assert 'Traceback' not in log, '%s:\n%s' % (name, log)
 
 
+def test_gear_pair_status_is_ok_through_a_healthy_lockstep_run(run):
+    running = [m.status[0] for m in run.status['gear_pair/status'] if int(status_values(m)['blocks']) > 0]
+    assert len(running) >= 3
+    assert all(st.level == DiagnosticStatus.OK for st in running), sorted({(st.level, st.message) for st in running})
+
+
 def test_sensor_blocks_share_the_plant_block_timing_without_gaps(run):
     plant = {b.seq: b.t0_ns for b in run.blocks['truth/plant']}
     n = int(round(RUN_S / BLOCK_S))
@@ -534,6 +540,10 @@ def test_real_time_mode_paces_on_the_wall_clock_and_reports_its_lag(context, tmp
     assert max(early_ns) < 1_000_000, max(early_ns)
     values = status_values(collector.status['gear_pair/status'][-1])
     assert values['lockstep'] == 'False'
+    # running healthy: OK from block 0 on (the start gates' "waiting for" was kept and said WARN)
+    running = [m.status[0] for m in collector.status['gear_pair/status'] if int(status_values(m)['blocks']) > 0]
+    assert running and all(st.level == DiagnosticStatus.OK for st in running), \
+        sorted({(st.level, st.message) for st in running})
     assert {'overruns', 'lag[s]', 'max_lag[s]', 'late_commands', 'real_time_factor[-]'} <= set(values)
     assert float(values['real_time_factor[-]']) == pytest.approx(1.0, abs=0.1)
     # commands are taken after the wait for the block's window: most blocks get their own

@@ -7,6 +7,7 @@ import ast
 import configparser
 import glob
 import os
+import shutil
 import subprocess
 import sys
 import types
@@ -152,8 +153,34 @@ def test_launch_file_references_existing_executables_and_config(monkeypatch):
         assert extra['use_sim_time'] is True
         if 'scenario' in extra:
             assert os.path.isfile(extra['scenario'])
+    # gear_pair gates its start like `gear-bench up` (gear_bench.launcher.start_gates: one source)
+    from gear_bench.launcher import SUITE, start_gates
+    for record, with_truth in (('true', 'true'), ('true', 'false'), ('false', 'true')):
+        nodes = opaque.kwargs['function'](dict(context, record=record, with_truth=with_truth))
+        (gear_pair,) = [n for n in nodes if n.kwargs['executable'] == 'gear_pair']
+        gates = [p for p in gear_pair.kwargs['parameters'] if isinstance(p, dict)][0]['start_subscribers']
+        assert gates == start_gates(SUITE, recorder=record == 'true', with_truth=record == with_truth == 'true')
+        assert gates[0] == 'truth/plant=%d' % (5 + (record == with_truth == 'true')), gates
     with pytest.raises(RuntimeError, match='no_such_scenario'):
         opaque.kwargs['function'](dict(context, scenario='no_such_scenario'))
+
+
+def test_ros2_run_wrapper_uses_the_prefix_python_without_a_console_script(tmp_path):
+    """<prefix>/lib/gear_bench/<node> without <prefix>/bin/<node>: the prefix's own python3, not the PATH's."""
+    wrapper = os.path.join(REPO, 'scripts', 'ros2run', 'encoders')
+    lib = tmp_path / 'lib' / 'gear_bench'
+    lib.mkdir(parents=True)
+    (tmp_path / 'bin').mkdir()
+    shutil.copy(wrapper, lib / 'encoders')
+    fake = tmp_path / 'bin' / 'python3'
+    fake.write_text('#!/bin/sh\necho "prefix python: $*"\n')
+    fake.chmod(0o755)
+    out = subprocess.run([str(lib / 'encoders'), '--ros-args'], capture_output=True, text=True, timeout=10,
+                         env=dict(os.environ, PATH='/usr/bin:/bin'))
+    assert out.returncode == 0 and out.stdout.strip() == 'prefix python: -m gear_bench.nodes.encoders --ros-args'
+    fake.unlink()
+    out = subprocess.run([str(lib / 'encoders')], capture_output=True, text=True, timeout=10)
+    assert out.returncode == 127 and 'reinstall gear_bench' in out.stderr
 
 
 def test_installed_launcher_finds_config_in_share():

@@ -60,6 +60,8 @@ def read_rosbags(bag, decode=False):
     seqs = {}
     with Reader(bag) as r:
         for conn, _, raw in r.messages():
+            if conn.msgtype != 'std_msgs/msg/Float64MultiArray':
+                continue                      # e.g. daq/sensor_parameters (std_msgs/String)
             m = ts.deserialize_cdr(raw, conn.msgtype)
             seqs.setdefault(conn.topic, []).append(int(m.layout.dim[0].label.rsplit('seq=', 1)[1]))
             if decode:
@@ -197,3 +199,27 @@ def test_configured_topic_list_records_only_those(env, tmp_path):
     seqs, custom = read_rosbags(bag)
     assert {t: len(s) for t, s in seqs.items()} == {t: published[t] for t in ('/bench/daq/accel', '/bench/truth/plant')}
     assert custom[recording.TRUTH_KEY] == '/bench/truth/plant'
+
+
+def test_a_second_sigint_during_shutdown_still_closes_cleanly(env, tmp_path):
+    """ros2 launch forwards a second Ctrl-C while the nodes shut down: rc 0 and a closed bag, for the
+    recorder and a node run by run_node (Python's finalization used to restore SIG_DFL: rc 130)."""
+    bag = str(tmp_path / 'twice')
+    rec = start_recorder(env, bag)
+    publish(env, 2.0)
+    node = subprocess.Popen([sys.executable, '-m', 'gear_bench.nodes.encoders', '--ros-args', '-r', '__ns:=/bench'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(3.0)           # the node up and idle (the publisher's truth/plant is not a plant's)
+    for delay in (0.15, 0.3):
+        for proc in (rec, node):
+            proc.send_signal(signal.SIGINT)
+        time.sleep(delay)
+    for proc in (rec, node):
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for name, proc in (('recorder', rec), ('encoders', node)):
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 0, (name, proc.returncode, out)
+    seqs, custom = read_rosbags(bag)             # metadata.yaml written: the bag was closed
+    assert seqs['/bench/daq/encoders'] == list(range(200))
+    assert recording.read_sidecar(bag)['state'] == 'closed'

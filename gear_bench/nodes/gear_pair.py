@@ -211,17 +211,20 @@ class GearPairNode(Node):
                 os.kill(os.getpid(), signal.SIGTERM)     # stop the process, not hang
 
     def _wait_gates(self):
-        deadline_log = time.monotonic() + 5.0
+        """Wait until every ``start_subscribers`` gate is met (said at once, then every 5 s)."""
+        deadline_log = time.monotonic() + 0.5
         while not self._stop.is_set():
             missing = [(t, c, self.count_subscribers(t)) for t, c in self.gates]
             missing = [m for m in missing if m[2] < m[1]]
             if not missing:
                 self._stop.wait(self.params.start_settle_s)
+                self.waiting_for = ''
                 return
             self.waiting_for = 'waiting for ' + ', '.join(
                 '%s (%d/%d subscribers)' % (t, have, c) for t, c, have in missing)
             if time.monotonic() > deadline_log:
-                self.get_logger().info(self.waiting_for)
+                self.get_logger().info(self.waiting_for + ' before block 0 (start the bench nodes, or run this '
+                                       'node alone with -p "start_subscribers:=[]")')
                 self._publish_status(0)
                 deadline_log = time.monotonic() + 5.0
             self._stop.wait(0.05)

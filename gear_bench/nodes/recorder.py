@@ -30,7 +30,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from gear_bench import recording
-from gear_bench.node_common import EXIT_PARAMETER_ERROR, NodeParameterError, ParamSpec, declare_parameters
+from gear_bench.node_common import (EXIT_PARAMETER_ERROR, NodeParameterError, ParamSpec, declare_parameters,
+                                   ignore_stop_signals)
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _SEQ = re.compile(rb'\|seq=(\d+)')
@@ -257,6 +258,7 @@ def main(args=None):
         node.close()
         node.destroy_node()
         rclpy.try_shutdown()
+        ignore_stop_signals()
     return 0
 
 
