@@ -195,6 +195,22 @@ def _assemble(topic, decoded, warnings):
     return TopicSamples(topic, first.channels, time_ns, data, first.fs_hz, len(decoded), dropped, gaps)
 
 
+def _messages(reader, connections, path):
+    """(connection, message) in time order; damage in the storage file raises :class:`BagError`."""
+    count = 0
+    try:
+        for conn, _, raw in reader.messages(connections=connections):
+            msg = reader.deserialize(raw, conn.msgtype)
+            count += 1
+            yield conn, msg
+    except BagError:
+        raise
+    except Exception as exc:  # rosbags' ReaderError, and decoding errors of damaged bytes
+        raise BagError('bag %s: its storage file is damaged after %d readable messages (%s: %s): '
+                       '`gear-bench bag-recover --force %s` copies the readable chunks into a new bag and '
+                       'keeps the damaged file' % (path, count, type(exc).__name__, exc, path)) from None
+
+
 def read_bag(path, include_truth=False, topics=None):
     """Read the block topics of a gear_bench bag.
 
@@ -233,8 +249,10 @@ def read_bag(path, include_truth=False, topics=None):
         reader = AnyReader([Path(path)], default_typestore=typestore)
         reader.open()
     except Exception as exc:  # rosbags raises its own types for every kind of damage
-        raise BagError('bag %s cannot be opened (%s: %s): is it a rosbag2 bag? a killed recording '
-                       'needs `gear-bench bag-recover`' % (path, type(exc).__name__, exc)) from None
+        raise BagError('bag %s cannot be opened (%s: %s): if it is a rosbag2 bag whose storage file was '
+                       'truncated or damaged, `gear-bench bag-recover --force %s` copies its readable '
+                       'chunks into a new bag (the damaged file is kept)'
+                       % (path, type(exc).__name__, exc, path)) from None
     try:
         names = {c.topic: c.msgtype for c in reader.connections}
         ns = _namespace(names)
@@ -265,8 +283,7 @@ def read_bag(path, include_truth=False, topics=None):
         sensor_texts = []
         conns = [c for c in reader.connections if c.topic in wanted
                  or (c.topic == sensor_topic and c.msgtype == 'std_msgs/msg/String')]
-        for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+        for conn, msg in _messages(reader, conns, path):
             if conn.topic == sensor_topic:
                 sensor_texts.append(msg.data)
                 continue
@@ -274,8 +291,9 @@ def read_bag(path, include_truth=False, topics=None):
             try:
                 decoded[conn.topic].append(blocks.decode(dims, msg.data))
             except blocks.BlockFormatError as exc:
-                raise BagError('%s: block %d does not follow the framing of gear_model/blocks.py: %s'
-                               % (conn.topic, len(decoded[conn.topic]), exc)) from None
+                raise BagError('%s: block %d does not follow the framing of gear_model/blocks.py: %s; if the '
+                               'bag is damaged, `gear-bench bag-recover --force %s` keeps the decodable blocks'
+                               % (conn.topic, len(decoded[conn.topic]), exc, path)) from None
     finally:
         reader.close()
     out = {}

@@ -30,7 +30,7 @@ import numpy as np
 
 from gear_bench.synth_bag import synthesize_bag
 
-__all__ = ['BenchDraw', 'draw_bench', 'record']
+__all__ = ['BenchDraw', 'REALISTIC_EFFECTS', 'draw_bench', 'in_encoder_frame', 'record']
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,53 @@ class BenchDraw:
         for name, params in (effects or {}).items():
             plant = plant.with_effect(name, **params)
         return plant
+
+
+#: Realistic magnitudes of each catalogue effect, drawn with a numpy Generator
+#: (docs/diagnosis.md): hobbed steel pinion runout 8-30 um, moulded POM wheel
+#: 10-40 um; a cracked or voided POM tooth loses 20-50 % of its stiffness; dry
+#: steel-POM friction 0.15-0.35; moulded-POM profile deviations 3-8 / 1.5-4 /
+#: 1-2.5 um at fm / 2fm / 3fm; a coupling + torque-meter shaft of 1-5 kN m/rad
+#: against a servo + reducer inertia of 2-5e-3 kg m^2.
+REALISTIC_EFFECTS = {
+    'pinion_runout': lambda rng: dict(eccentricity_m=rng.uniform(8e-6, 3e-5), phase_rad=rng.uniform(-np.pi, np.pi)),
+    'wheel_runout': lambda rng: dict(eccentricity_m=rng.uniform(1e-5, 4e-5), phase_rad=rng.uniform(-np.pi, np.pi)),
+    'tooth_defect': lambda rng: dict(wheel_tooth=int(rng.integers(0, 37)), stiffness_loss=rng.uniform(0.2, 0.5)),
+    'sliding_friction': lambda rng: dict(friction_coefficient=rng.uniform(0.15, 0.35)),
+    'profile_error': lambda rng: dict(
+        amplitudes_m=(rng.uniform(3e-6, 8e-6), rng.uniform(1.5e-6, 4e-6), rng.uniform(1e-6, 2.5e-6)),
+        phases_rad=tuple(float(x) for x in rng.uniform(-np.pi, np.pi, 3))),
+    'input_shaft_compliance': lambda rng: dict(motor_inertia_kg_m2=rng.uniform(2e-3, 5e-3),
+                                               shaft_stiffness_n_m_per_rad=rng.uniform(1e3, 5e3),
+                                               damping_ratio=rng.uniform(0.03, 0.1)),
+}
+
+
+def in_encoder_frame(effect, parameters, shift_rad, pinion_teeth, wheel_teeth):
+    """An effect's plant-frame parameters as a diagnosis of the bag sees them.
+
+    The encoders are zeroed where the pinion stood at the first sample; the
+    diagnosis fits a mesh phase, so it knows that angle only modulo one
+    pinion pitch. ``shift_rad`` = zero angle - fitted mesh phase, a whole
+    number of pitches.
+
+    Returns
+    -------
+    dict
+        ``parameters`` with phases and the tooth index moved into the encoders' frame.
+    """
+    out = dict(parameters)
+    if effect == 'pinion_runout':
+        out['phase_rad'] = parameters['phase_rad'] + shift_rad
+    elif effect == 'wheel_runout':
+        out['phase_rad'] = parameters['phase_rad'] + shift_rad * pinion_teeth / wheel_teeth
+    elif effect == 'tooth_defect':
+        pitches = int(round(shift_rad * pinion_teeth / (2.0 * math.pi)))
+        out['wheel_tooth'] = (parameters['wheel_tooth'] - pitches) % wheel_teeth
+    elif effect == 'profile_error':
+        out['phases_rad'] = tuple(p + (k + 1) * pinion_teeth * shift_rad
+                                  for k, p in enumerate(parameters['phases_rad']))
+    return out
 
 
 def _log_uniform(rng, low, high):

@@ -73,14 +73,16 @@ def write_block_bag(path, streams, storage='mcap', extra_messages=()):
     typestore = get_typestore(Stores.ROS2_KILTED)
     path = Path(path)
     with Writer(path, version=9, storage_plugin=_STORAGE[storage]) as writer:
-        conns = {}
-        for topic, stream in streams.items():
-            conns[topic] = writer.add_connection(topic, 'std_msgs/msg/Float64MultiArray', typestore=typestore)
-            for t0_ns, fs_hz, seq, channels, data in stream:
-                msg = _block_message(typestore, t0_ns, fs_hz, seq, channels, data)
-                stamp = int(t0_ns + (len(data) - 1) * (10**9 // fs_hz))
-                writer.write(conns[topic], stamp,
-                             typestore.serialize_cdr(msg, 'std_msgs/msg/Float64MultiArray'))
+        conns = {topic: writer.add_connection(topic, 'std_msgs/msg/Float64MultiArray', typestore=typestore)
+                 for topic in streams}
+        # in time order across topics, as a recorder writes them
+        stamped = sorted(((int(t0_ns + (len(data) - 1) * (10**9 // fs_hz)), order, topic, (t0_ns, fs_hz, seq,
+                                                                                          channels, data))
+                          for order, (topic, stream) in enumerate(streams.items())
+                          for t0_ns, fs_hz, seq, channels, data in stream), key=lambda item: item[:2])
+        for stamp, _, topic, block in stamped:
+            msg = _block_message(typestore, *block)
+            writer.write(conns[topic], stamp, typestore.serialize_cdr(msg, 'std_msgs/msg/Float64MultiArray'))
         for topic, msgtype, stamp, msg in extra_messages:
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=typestore)

@@ -211,8 +211,8 @@ class Measurement:
         def column(rel, name):
             ts, ie, io = others[rel]
             if ie is None:
-                return np.interp(t_ns[keep], ts.time_ns, ts.channel(name))
-            full = np.empty(t_ns.size)
+                return np.interp(enc.time_ns[keep], ts.time_ns, ts.channel(name))
+            full = np.empty(enc.time_ns.size)
             full[ie] = ts.channel(name)[io]
             return full[keep]
 

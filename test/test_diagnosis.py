@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from gear_bench.bag_reader import load_measurement
-from gear_bench.other_bench import draw_bench, record
+from gear_bench.other_bench import REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
 from gear_model.calibration import calibrate
 from gear_model.chain import MeasurementChain
 from gear_model.compare import compare, default_model_path
@@ -30,7 +30,8 @@ from gear_model.model import GearPairModel
 
 BASELINE = GearPairModel.from_yaml(default_model_path())
 DEFAULT_CHAIN = MeasurementChain.from_mapping({})
-PITCH_RAD = 2 * math.pi / 21
+PINION_TEETH, WHEEL_TEETH = BASELINE.params.pinion.teeth, BASELINE.params.wheel.teeth
+PITCH_RAD = 2 * math.pi / PINION_TEETH
 PHASE_TOLERANCE_RAD = 0.25
 RELATIVE_TOLERANCE = 0.25
 
@@ -41,23 +42,6 @@ BENCHES = {
                   'calibration_start': 'rest'},
 }
 
-# Realistic magnitudes (docs/diagnosis.md): hobbed steel pinion runout 8-30 um, moulded
-# POM wheel 10-40 um; a cracked/voided POM tooth loses 20-50 % of its stiffness; dry
-# steel-POM friction 0.15-0.35; moulded-POM profile deviations 3-8 / 1.5-4 / 1-2.5 um at
-# fm / 2fm / 3fm; a coupling + torque-meter shaft of 1-5 kN m/rad against a servo +
-# reducer inertia of 2-5e-3 kg m^2.
-REALISTIC = {
-    'pinion_runout': lambda rng: dict(eccentricity_m=rng.uniform(8e-6, 3e-5), phase_rad=rng.uniform(-np.pi, np.pi)),
-    'wheel_runout': lambda rng: dict(eccentricity_m=rng.uniform(1e-5, 4e-5), phase_rad=rng.uniform(-np.pi, np.pi)),
-    'tooth_defect': lambda rng: dict(wheel_tooth=int(rng.integers(0, 37)), stiffness_loss=rng.uniform(0.2, 0.5)),
-    'sliding_friction': lambda rng: dict(friction_coefficient=rng.uniform(0.15, 0.35)),
-    'profile_error': lambda rng: dict(
-        amplitudes_m=(rng.uniform(3e-6, 8e-6), rng.uniform(1.5e-6, 4e-6), rng.uniform(1e-6, 2.5e-6)),
-        phases_rad=tuple(rng.uniform(-np.pi, np.pi, 3))),
-    'input_shaft_compliance': lambda rng: dict(motor_inertia_kg_m2=rng.uniform(2e-3, 5e-3),
-                                               shaft_stiffness_n_m_per_rad=rng.uniform(1e3, 5e3),
-                                               damping_ratio=rng.uniform(0.03, 0.1)),
-}
 # Parameters the bench's signals cannot pin down at realistic magnitudes: checked, and
 # reported as xfail when off (docs/diagnosis.md).
 NOT_IDENTIFIABLE = {
@@ -145,34 +129,14 @@ def test_healthy_run_reports_no_missing_effect(bench, tmp_path_factory):
 
 # ------------------------------------------------------------------ hidden effects
 
-def _n_pitches(angle, mesh_phase):
-    """Whole pinion tooth pitches between where the plant was and the model's frame."""
-    return int(round((angle - mesh_phase) / PITCH_RAD))
-
-
-def _in_model_frame(effect, truth, angle, mesh_phase):
-    """The truth's parameters as the diagnosis sees them (relative to the encoders' zero)."""
-    shift = angle - mesh_phase                      # a whole number of pinion pitches
-    out = dict(truth)
-    if effect == 'pinion_runout':
-        out['phase_rad'] = truth['phase_rad'] + shift
-    elif effect == 'wheel_runout':
-        out['phase_rad'] = truth['phase_rad'] + shift * 21 / 37
-    elif effect == 'tooth_defect':
-        out['wheel_tooth'] = (truth['wheel_tooth'] - _n_pitches(angle, mesh_phase)) % 37
-    elif effect == 'profile_error':
-        out['phases_rad'] = tuple(p + (k + 1) * 21 * shift for k, p in enumerate(truth['phases_rad']))
-    return out
-
-
-@pytest.fixture(scope='module', params=list(REALISTIC))
+@pytest.fixture(scope='module', params=list(REALISTIC_EFFECTS))
 def hidden(request, bench, tmp_path_factory):
     """(bench name, effect, truth in the model's frame, diagnosis, measurement, model, chain)."""
     effect = request.param
     name, draw, _, model, chain = bench
-    index = list(REALISTIC).index(effect)
+    index = list(REALISTIC_EFFECTS).index(effect)
     seed = draw.seed * 100 + index
-    truth = REALISTIC[effect](np.random.default_rng(seed))
+    truth = REALISTIC_EFFECTS[effect](np.random.default_rng(seed))
     start = ('rest', 'rolling')[(index + (name == 'two_loads')) % 2]
     measurement, angle = _record(tmp_path_factory, bench, {effect: truth}, seed=seed, start=start)
     result = diagnose(measurement, model, chain)
@@ -180,8 +144,8 @@ def hidden(request, bench, tmp_path_factory):
     # (mod one pitch; the null's can be off when the hidden effect moves the mesh harmonics)
     offset = (angle - result.mesh_phase_rad) / PITCH_RAD
     assert abs(offset - round(offset)) < 0.02, (angle, result.mesh_phase_rad)
-    return name, effect, _in_model_frame(effect, truth, angle, result.mesh_phase_rad), result, measurement, \
-        model, chain
+    in_frame = in_encoder_frame(effect, truth, angle - result.mesh_phase_rad, PINION_TEETH, WHEEL_TEETH)
+    return name, effect, in_frame, result, measurement, model, chain
 
 
 def test_hidden_effect_is_the_verdict(hidden):

@@ -1,0 +1,117 @@
+"""Calibrate -> diagnose study on drawn benches (the table in docs/diagnosis.md).
+
+Usage: ``python scripts/diagnosis_study.py OUT_DIR SEEDS`` (SEEDS: comma-separated,
+e.g. ``11,12,13,14,15,16``), after ``source scripts/env.sh``.
+
+For each seed a bench is drawn away from config/models/paper.yaml
+(:func:`gear_bench.other_bench.draw_bench`); an odd seed runs one load
+(600 rpm, 10 N m, 8 s), an even one two (5 then 10 N m, 4 s each). The paper
+model is calibrated on a healthy run, then diagnosed on seven runs: healthy,
+and each catalogue effect hidden at a drawn realistic magnitude, recordings
+starting at rest or rolling in turn. It prints one line per case and a summary:
+verdicts right, and |fitted/true - 1| (phases in rad, in the encoders' frame).
+The bags are written into OUT_DIR, which must not exist yet.
+"""
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from gear_bench.bag_reader import load_measurement
+from gear_bench.other_bench import REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
+from gear_model.calibration import calibrate
+from gear_model.chain import MeasurementChain
+from gear_model.compare import default_model_path
+from gear_model.diagnosis import diagnose
+from gear_model.model import GearPairModel
+
+
+def parameter_errors(truth, fitted):
+    """{name: error}: relative for magnitudes, wrapped absolute [rad] for phases, 0/1 for the tooth."""
+    errors = {}
+    for key, value in truth.items():
+        pairs = ([('%s[%d]' % (key, i), v) for i, v in enumerate(value)] if isinstance(value, (tuple, list))
+                 else [(key, value)])
+        for name, true in pairs:
+            got = fitted[name]
+            if 'phase' in key:
+                errors[name] = abs((got - true + math.pi) % (2 * math.pi) - math.pi)
+            elif isinstance(true, int):
+                errors[name] = float(got != true)
+            else:
+                errors[name] = abs(got / true - 1.0)
+    return errors
+
+
+def run_bench(base, seed, out):
+    """Calibrate and diagnose one drawn bench; return a list of case records."""
+    draw = draw_bench(base, seed)
+    ops = [(600.0, 5.0, 4.0), (600.0, 10.0, 4.0)] if seed % 2 == 0 else [(600.0, 10.0, 8.0)]
+    bag = '%s/b%d_calibration' % (out, seed)
+    record(bag, base, draw, ops, seed=seed * 100)
+    started = time.perf_counter()
+    calibration = calibrate(load_measurement(bag), base, MeasurementChain.from_mapping({}))
+    model = calibration.calibrated_model()
+    chain = MeasurementChain.from_mapping(model.sensors)
+    print('bench %d (%s load(s), calibration start %s): calibrated in %.1f s, healthy after: %s'
+          % (seed, len(ops), draw.start, time.perf_counter() - started, calibration.healthy), flush=True)
+    pinion_teeth, wheel_teeth = base.params.pinion.teeth, base.params.wheel.teeth
+    cases = []
+    for index, name in enumerate(['healthy'] + list(REALISTIC_EFFECTS)):
+        rng = np.random.default_rng(seed * 1000 + index)
+        truth = {} if name == 'healthy' else {name: REALISTIC_EFFECTS[name](rng)}
+        start = 'rolling' if (seed + index) % 2 else 'rest'
+        bag = '%s/b%d_%s' % (out, seed, name)
+        angle = record(bag, base, draw, ops, effects=truth, seed=seed * 100 + index + 1, start=start)
+        started = time.perf_counter()
+        result = diagnose(load_measurement(bag), model, chain)
+        seconds = time.perf_counter() - started
+        right = (result.verdict['kind'] == 'no_missing_effect' if name == 'healthy'
+                 else result.verdict.get('effect') == name)
+        errors = {}
+        if name != 'healthy':
+            fitted = next(c for c in result.candidates if c.name == name).parameters
+            errors = parameter_errors(in_encoder_frame(name, truth[name], angle - result.mesh_phase_rad,
+                                                       pinion_teeth, wheel_teeth), fitted)
+        print('  %-24s %-7s %5.1f s %-5s %-18s %s' % (name, start, seconds, 'right' if right else 'WRONG',
+                                                       result.verdict['kind'], result.verdict.get('effect') or ''),
+              flush=True)
+        if errors:
+            print('      ' + ', '.join('%s %.3g' % item for item in errors.items()), flush=True)
+        cases.append(dict(name=name, right=right, seconds=seconds, errors=errors))
+    return cases
+
+
+def summarize(cases):
+    """Print verdicts right and the worst / median parameter error per effect."""
+    print('\n%-24s %-8s %s' % ('case', 'right', 'parameter error: max (median)'))
+    for name in ['healthy'] + list(REALISTIC_EFFECTS):
+        mine = [c for c in cases if c['name'] == name]
+        keys = sorted({k.split('[')[0] for c in mine for k in c['errors']})
+        words = []
+        for key in keys:
+            values = [v for c in mine for k, v in c['errors'].items() if k.split('[')[0] == key]
+            words.append('%s %.3g (%.3g)' % (key, max(values), float(np.median(values))))
+        print('%-24s %d/%-6d %s' % (name, sum(c['right'] for c in mine), len(mine), ', '.join(words)))
+    print('RIGHT %d of %d; diagnosis %.0f-%.0f s' % (sum(c['right'] for c in cases), len(cases),
+                                                    min(c['seconds'] for c in cases),
+                                                    max(c['seconds'] for c in cases)))
+
+
+def main(argv):
+    if len(argv) != 3:
+        sys.exit(__doc__)
+    if os.path.exists(argv[1]):
+        sys.exit('OUT_DIR %s exists: give a new directory for the study\'s bags' % argv[1])
+    os.makedirs(argv[1])
+    base = GearPairModel.from_yaml(default_model_path())
+    cases = []
+    for seed in (int(s) for s in argv[2].split(',')):
+        cases += run_bench(base, seed, argv[1])
+    summarize(cases)
+
+
+if __name__ == '__main__':
+    main(sys.argv)

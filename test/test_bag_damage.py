@@ -1,0 +1,101 @@
+"""Damaged bags: a clear error naming the fix, and `bag-recover --force` keeps what is readable."""
+import argparse
+import os
+
+import numpy as np
+import pytest
+from mcap.records import ChunkIndex
+from mcap.stream_reader import StreamReader
+
+from gear_bench.bag_reader import BagError, read_bag
+from gear_bench.commands import bag_recover
+from gear_bench.synth_bag import write_block_bag
+from gear_model.measurement import Measurement
+from test_bag_reader import N, streams
+
+N_BLOCKS = 200          # 2 s of 50 kHz blocks on five topics: ~9 MB, several 1 MiB mcap chunks
+
+
+def recover_cli(*argv):
+    """`gear-bench bag-recover ...` parsed by the sub-command's own arguments."""
+    parser = argparse.ArgumentParser()
+    bag_recover.add_arguments(parser)
+    return bag_recover.run(parser.parse_args(list(argv)))
+
+
+def storage_file(bag):
+    return os.path.join(bag, next(f for f in os.listdir(bag) if f.endswith('.mcap')))
+
+
+def chunk_offsets(bag):
+    with open(storage_file(bag), 'rb') as f:
+        return [r.chunk_start_offset for r in StreamReader(f, emit_chunks=True).records
+                if isinstance(r, ChunkIndex)]
+
+
+@pytest.fixture
+def bag(tmp_path):
+    path = str(tmp_path / 'bag')
+    write_block_bag(path, streams(n_blocks=N_BLOCKS), 'mcap')
+    return path
+
+
+def seqs(data, topic):
+    """Block sequence numbers of ``topic`` in the bag as read."""
+    ts = data.measured(topic)
+    return sorted(set((ts.time_ns[::N] - data.measured('daq/encoders').time_ns[0]) // (N * 20_000)))
+
+
+def test_damaged_chunk_is_an_error_naming_the_fix_and_recovery_keeps_the_other_chunks(bag, capsys):
+    offsets = chunk_offsets(bag)
+    assert len(offsets) >= 5
+    with open(storage_file(bag), 'r+b') as f:       # a damaged sector over the third chunk's header
+        f.seek(offsets[2])
+        f.write(bytes(4096))
+    with pytest.raises(BagError, match='damaged.*bag-recover --force'):
+        read_bag(bag)
+    assert recover_cli(bag) == 1                    # closed cleanly: refused without --force
+    assert recover_cli('--force', bag) == 0
+    out = capsys.readouterr().out
+    assert 'lost: unreadable bytes %d-%d' % (offsets[2], offsets[3]) in out
+    data = read_bag(bag)
+    encoders = seqs(data, 'daq/encoders')
+    # the blocks of the other chunks are all there; the lost chunk is a seq gap, reported
+    assert encoders[0] == 0 and encoders[-1] == N_BLOCKS - 1
+    assert 0 < N_BLOCKS - len(encoders) < N_BLOCKS / 3
+    assert any('daq/encoders' in w and 'dropped' in w for w in data.warnings)
+    assert any(f.endswith('.damaged') for f in os.listdir(bag))
+
+
+def test_truncated_storage_of_a_closed_bag_says_force_and_keeps_the_readable_part(bag, capsys):
+    path = storage_file(bag)
+    size = os.path.getsize(path)
+    with open(path, 'r+b') as f:
+        f.truncate(int(size * 0.6))
+    with pytest.raises(BagError, match=r'bag-recover --force'):
+        read_bag(bag)
+    assert recover_cli('--force', bag) == 0
+    assert 'truncated at byte' in capsys.readouterr().out
+    data = read_bag(bag)
+    encoders = seqs(data, 'daq/encoders')
+    assert encoders == list(range(len(encoders)))   # complete from the start, no holes
+    assert 0.4 * N_BLOCKS < len(encoders) < 0.7 * N_BLOCKS
+
+
+def test_force_recovery_of_an_intact_bag_keeps_every_message(bag):
+    before = {t: ts.n_blocks for t, ts in read_bag(bag).topics.items()}
+    assert recover_cli('--force', bag) == 0
+    data = read_bag(bag)
+    assert {t: ts.n_blocks for t, ts in data.topics.items()} == before and data.warnings == []
+
+
+def test_dropped_torque_blocks_leave_out_their_samples(tmp_path):
+    blocks = streams(n_blocks=60)
+    blocks['/bench/daq/torque'] = [b for b in blocks['/bench/daq/torque'] if b[2] not in (20, 21)]
+    write_block_bag(tmp_path / 'drop', blocks, 'mcap')
+    m = Measurement.from_bag(read_bag(tmp_path / 'drop'))
+    assert m.time_s.size == 58 * N
+    # the samples kept are the ones measured together: times jump over the two missing blocks
+    jump = np.flatnonzero(np.diff(m.time_s) > 1.5 / 50_000)
+    assert jump.tolist() == [20 * N - 1]
+    assert any('left out' in w for w in m.warnings)
