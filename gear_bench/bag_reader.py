@@ -141,9 +141,29 @@ def _namespace(topic_names):
     return found[0]
 
 
+def _drop_repeats(topic, decoded, warnings):
+    """Blocks sorted by seq with exact repeats (a block delivered twice) removed, with a warning;
+    two different blocks of one seq are an error (two recordings mixed)."""
+    decoded.sort(key=lambda b: (b.seq, b.t0_ns))
+    kept, repeats = [decoded[0]], 0
+    for b in decoded[1:]:
+        last = kept[-1]
+        if b.seq != last.seq:
+            kept.append(b)
+        elif b.t0_ns == last.t0_ns and b.channels == last.channels and np.array_equal(b.data, last.data):
+            repeats += 1
+        else:
+            raise BagError('%s: two different blocks with seq=%d (t0_ns %d and %d): the bag mixes two '
+                           'recordings (two benches publishing on one namespace?); record each bench in its '
+                           'own namespace or ROS_DOMAIN_ID' % (topic, b.seq, last.t0_ns, b.t0_ns))
+    if repeats:
+        warnings.append('%s: %d block(s) recorded twice (identical repeats, kept once)' % (topic, repeats))
+    return kept
+
+
 def _assemble(topic, decoded, warnings):
     """Blocks of one topic -> TopicSamples, checking framing, NaN, seq and time gaps."""
-    decoded.sort(key=lambda b: (b.seq, b.t0_ns))
+    decoded = _drop_repeats(topic, decoded, warnings)
     first = decoded[0]
     for b in decoded:
         if b.channels != first.channels:
@@ -160,9 +180,6 @@ def _assemble(topic, decoded, warnings):
     t0 = np.array([b.t0_ns for b in decoded], dtype=np.int64)
     seq = np.array([b.seq for b in decoded], dtype=np.int64)
     n = np.array([b.n_samples for b in decoded], dtype=np.int64)
-    if np.any(np.diff(seq) == 0):
-        raise BagError('%s: block seq=%d appears twice: the bag mixes two recordings'
-                       % (topic, seq[np.flatnonzero(np.diff(seq) == 0)[0]]))
     if len(decoded) > 1 and np.all(n == 1):
         # one sample per block (PLC scan): the block period is the t0 spacing, not 1/fs_hz
         step = int(np.median(np.diff(t0) // np.diff(seq)))

@@ -71,6 +71,12 @@ PREDICTOR_DRAIN_TIMEOUT_S = 20.0
 DRAIN_TIMEOUT_S = 10.0
 #: wall time [s] between the end of the run and the stop, for in-flight messages
 DRAIN_S = 0.5
+#: before the first node starts, look this long [s, wall] for another bench already publishing on
+#: the namespace (DDS discovery on localhost takes 0.1-3 s; one found later is caught by every check())
+OTHER_BENCH_DISCOVERY_S = 1.5
+#: block topics whose publishers identify a running bench: (topic, node of this suite publishing it)
+BENCH_IDENTITY_TOPICS = (('truth/plant', 'gear_pair'), ('daq/encoders', 'encoders'),
+                         ('drive/block', 'servo_drive'))
 
 
 class BenchError(RuntimeError):
@@ -153,6 +159,7 @@ class Sequencer:
         self.predictor_status = {}      # key -> value of the predictor's newest gear_pair/status
         self.bench_time_s = None
         self.step = None
+        self.publisher_counts = {}      # identity topic -> publishers seen at the last tick
         self._block_period_ns = block_period_ns
         self._plant_start_ns = None
         self._context = Context()
@@ -189,7 +196,13 @@ class Sequencer:
     def _on_predictor_status(self, msg):
         self.predictor_status = {kv.key: kv.value for kv in msg.status[0].values}
 
+    def count_publishers(self):
+        """{identity topic: number of publishers} on the bench namespace now."""
+        ns = self.node.get_namespace().rstrip('/')
+        return {t: self.node.count_publishers(ns + '/' + t) for t, _ in BENCH_IDENTITY_TOPICS}
+
     def _tick(self):
+        self.publisher_counts = self.count_publishers()
         if self.lockstep:
             t = self.node.get_clock().now().nanoseconds * 1e-9
             if t == 0.0:
@@ -357,13 +370,20 @@ class Bench:
             return ''
 
     def check(self):
-        """Raise BenchError if a node has exited."""
+        """Raise BenchError if a node has exited or another bench publishes on the namespace."""
+        if self.sequencer is not None:
+            text = self._other_bench(self.sequencer.publisher_counts, self._own_publishers())
+            if text:
+                raise BenchError(text + ('; the bag %s may hold its blocks: delete it' % self.record
+                                         if self.record and 'recorder' in self.processes else ''))
         for node, proc in self.processes.items():
             code = proc.poll()
             if code is not None:
-                raise BenchError('node %s exited with code %s while the bench was running; last log lines '
-                                 '(%s):\n%s' % (node, code, os.path.join(self.log_dir, node + '.log'),
-                                                self.log_tail(node)))
+                how = ' (killed by %s)' % signal.Signals(-code).name if code < 0 else ''
+                raise BenchError('node %s exited with code %s%s while the bench was running: the bench was '
+                                 'stopped; last log lines (%s):\n%s' % (
+                                     node, code, how, os.path.join(self.log_dir, node + '.log'),
+                                     self.log_tail(node)))
 
     # -- lifecycle --------------------------------------------------------
     def start(self):
@@ -371,15 +391,16 @@ class Bench:
         recorder has subscribed to every measured topic and the predictor (if any) is matched with
         the measured torque blocks."""
         try:
+            self.sequencer = Sequencer(self.namespace, self.scenario, self.duration_s, self.lockstep,
+                                       self.setpoints == 'topic', self._block_period_ns(),
+                                       predictor_namespace=self.predictor_namespace if self.predictor else None)
+            self._refuse_other_bench()
             if self.record:
                 self._spawn('recorder')
                 self._wait_until(lambda: recording.read_sidecar(self.record) is not None, 'recorder started')
             for node in self.nodes + (['predictor'] if self.predictor else []):
                 if node != 'gear_pair':
                     self._spawn(node)
-            self.sequencer = Sequencer(self.namespace, self.scenario, self.duration_s, self.lockstep,
-                                       self.setpoints == 'topic', self._block_period_ns(),
-                                       predictor_namespace=self.predictor_namespace if self.predictor else None)
             if self.record:   # the sequencer's setpoint topics are measured topics too
                 want = {self.namespace.rstrip('/') + '/' + t for n in self.nodes for t in MEASURED_TOPICS.get(n, ())}
                 if self.setpoints == 'topic':
@@ -395,6 +416,32 @@ class Bench:
             self.stop()
             raise
         return self
+
+    def _other_bench(self, counts, own):
+        """BenchError text if ``counts`` shows publishers beyond this bench's ``own`` ones, else None."""
+        extra = {t: n - own.get(t, 0) for t, n in counts.items() if n > own.get(t, 0)}
+        if not extra:
+            return None
+        ns = self.namespace.rstrip('/')
+        return ('another bench is publishing on %s in ROS_DOMAIN_ID=%s (%s): stop it, or run this bench in '
+                'its own namespace (--namespace %s2) or ROS domain (ROS_DOMAIN_ID=<another number>)' % (
+                    self.namespace, os.environ.get('ROS_DOMAIN_ID', '0'),
+                    ', '.join('%d more publisher(s) of %s/%s' % (n, ns, t) for t, n in sorted(extra.items())), ns))
+
+    def _own_publishers(self):
+        """Publishers of the identity topics among this bench's started nodes."""
+        return {t: int(node in self.processes) for t, node in BENCH_IDENTITY_TOPICS}
+
+    def _refuse_other_bench(self):
+        """BenchError if another bench already publishes on the namespace (looked for for a while)."""
+        deadline = time.monotonic() + OTHER_BENCH_DISCOVERY_S
+        while True:
+            text = self._other_bench(self.sequencer.count_publishers(), {})
+            if text:
+                raise BenchError(text)
+            if time.monotonic() > deadline:
+                return
+            time.sleep(0.1)
 
     def _block_period_ns(self):
         """Plant block period [ns] from the params file and overrides."""

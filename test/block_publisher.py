@@ -1,7 +1,9 @@
 """Test publisher: every bench block topic at full rate (blocks of 500 samples at 50 kHz).
 
 Usage: python test/block_publisher.py NAMESPACE DURATION_S [--wait-truth | --wait=T1,T2]
-Waits until every measured topic (with --wait-truth also truth/plant; with
+                                       [--drop=K,...] [--repeat=K,...]
+--drop skips daq/accel block K, --repeat publishes daq/encoders block K twice
+(faults in transit; the counts include the repeats). Waits until every measured topic (with --wait-truth also truth/plant; with
 --wait= exactly the listed relative topics) has a matched subscription, prints
 "publishing", publishes for DURATION_S, then prints as JSON
 {"counts": {topic: published count}, "publish_monotonic_s": [time of block k]}.
@@ -33,9 +35,14 @@ TOPICS = {  # topic (relative to the namespace): (channels, samples per block)
 def main():
     ns, duration_s = sys.argv[1], float(sys.argv[2])
     wait = [t for t in TOPICS if '--wait-truth' in sys.argv or not t.startswith('truth/')]
+    drop, repeat = set(), set()
     for arg in sys.argv[3:]:
         if arg.startswith('--wait='):
             wait = arg[len('--wait='):].split(',')
+        elif arg.startswith('--drop='):
+            drop = {int(k) for k in arg[len('--drop='):].split(',')}
+        elif arg.startswith('--repeat='):
+            repeat = {int(k) for k in arg[len('--repeat='):].split(',')}
     rclpy.init()
     node = Node('block_publisher', namespace=ns)
     pubs = {t: node.create_publisher(Float64MultiArray, t, BLOCK_QOS) for t in TOPICS}
@@ -54,8 +61,10 @@ def main():
     seq = 0
     while seq < duration_s * 100:
         for t, (ch, n) in TOPICS.items():
-            pubs[t].publish(block_to_msg(t0_ns + seq * 10_000_000, FS_HZ, seq, ch, data[t]))
-            counts[pubs[t].topic_name] += 1
+            copies = 0 if t == 'daq/accel' and seq in drop else 2 if t == 'daq/encoders' and seq in repeat else 1
+            for _ in range(copies):
+                pubs[t].publish(block_to_msg(t0_ns + seq * 10_000_000, FS_HZ, seq, ch, data[t]))
+                counts[pubs[t].topic_name] += 1
         times.append(time.monotonic())
         seq += 1
         delay = start + seq * 0.01 - time.monotonic()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
@@ -48,10 +48,17 @@ def test_bad_parameter_fails_at_start_naming_it():
     assert "parameter 'publish_period_blocks' = 0" in err and 'Traceback' not in err
 
 
-def run_analyzer(duration_s, pace, base_ns=None):
+def in_order(k, stream):
+    """Transit without faults: block ``k`` of every stream is delivered at step ``k``."""
+    return [k]
+
+
+def run_analyzer(duration_s, pace, base_ns=None, transit=in_order):
     """Start an analyzer process, feed it ``duration_s`` of measured and predicted blocks at
     ``pace`` x real time; return (metric messages with their receive time, dte_rms_m values,
-    accel spectra, exit code, stderr). ``base_ns`` None: the DAQ time base is the node clock."""
+    accel spectra, exit code, stderr). ``base_ns`` None: the DAQ time base is the node clock.
+    ``transit(k, stream)`` lists the blocks of ``stream`` ('enc', 'acc', 'tq', 'pred') published at
+    step ``k`` (faults in transit: [] drops, [k, k] repeats, a later step delays)."""
     proc = start_analyzer('predictor_namespace:=/pred', 'window_s:=1.0')
     rclpy.init()
     node = rclpy.create_node('analyzer_feeder', namespace='/bench')
@@ -83,15 +90,21 @@ def run_analyzer(duration_s, pace, base_ns=None):
         for k in range(enc.shape[0] // N):
             target = start + k * N / FS / pace
             time.sleep(max(0.0, target - time.monotonic()))
-            t0 = base_ns + k * N * (10**9 // FS)
-            s = slice(k * N, (k + 1) * N)
-            pubs['enc'].publish(block_to_msg(t0, FS, k, ('pinion_counts[count]', 'wheel_counts[count]',
-                                                         'pinion_angle[rad]', 'wheel_angle[rad]'), enc[s]))
-            pubs['acc'].publish(block_to_msg(t0, FS, k, ('accel_loa[m/s^2]', 'accel_x[m/s^2]'), acc[s]))
-            pubs['tq'].publish(block_to_msg(t0, FS, k, ('input_torque[N*m]', 'output_torque[N*m]',
-                                                        'input_speed[rpm]', 'output_speed[rpm]'), torque))
-            pubs['pred'].publish(block_to_msg(t0, FS, k, ('pinion_angle[rad]', 'wheel_angle[rad]', 'dte[m]'),
-                                              np.column_stack([th1[s], th2[s], dte[s] + PRED_OFFSET])))
+            for j in transit(k, 'enc'):
+                t0, s = base_ns + j * N * (10**9 // FS), slice(j * N, (j + 1) * N)
+                pubs['enc'].publish(block_to_msg(t0, FS, j, ('pinion_counts[count]', 'wheel_counts[count]',
+                                                             'pinion_angle[rad]', 'wheel_angle[rad]'), enc[s]))
+            for j in transit(k, 'acc'):
+                t0, s = base_ns + j * N * (10**9 // FS), slice(j * N, (j + 1) * N)
+                pubs['acc'].publish(block_to_msg(t0, FS, j, ('accel_loa[m/s^2]', 'accel_x[m/s^2]'), acc[s]))
+            for j in transit(k, 'tq'):
+                t0 = base_ns + j * N * (10**9 // FS)
+                pubs['tq'].publish(block_to_msg(t0, FS, j, ('input_torque[N*m]', 'output_torque[N*m]',
+                                                            'input_speed[rpm]', 'output_speed[rpm]'), torque))
+            for j in transit(k, 'pred'):
+                t0, s = base_ns + j * N * (10**9 // FS), slice(j * N, (j + 1) * N)
+                pubs['pred'].publish(block_to_msg(t0, FS, j, ('pinion_angle[rad]', 'wheel_angle[rad]', 'dte[m]'),
+                                                  np.column_stack([th1[s], th2[s], dte[s] + PRED_OFFSET])))
         time.sleep(0.5 + 1.0 / pace)
         executor.shutdown()
     finally:
@@ -154,3 +167,40 @@ def test_metrics_depend_on_the_data_only_not_on_the_pace():
     assert max(slow) == max(fast)      # the last update is never skipped for good
     for key in common:
         assert slow[key] == fast[key]
+
+
+def final_metrics(received):
+    """Values of the last regular metrics update (the ones with a DTE)."""
+    regular = [m for _, m in received if any(kv.key == 'dte_rms_m' for kv in m.status[0].values)]
+    return regular[-1].status[0], {kv.key: kv.value for kv in regular[-1].status[0].values}
+
+
+def test_blocks_dropped_or_repeated_in_transit_are_counted():
+    def transit(k, stream):
+        if stream == 'acc' and k == 100:
+            return []                    # lost in transit
+        if stream == 'enc' and k == 150:
+            return [k, k]                # delivered twice
+        return [k]
+    # a block missing from one stream is given up after the pairing wait (150 blocks in real time)
+    received, _, _, code, err = run_analyzer(4.0, pace=1.0, transit=transit)
+    assert code == 0, err
+    status, values = final_metrics(received)
+    assert int(values['dropped_blocks']) == 1 and int(values['ignored_blocks']) == 1, values
+    assert status.level == DiagnosticStatus.WARN and '1 measured blocks dropped' in status.message
+
+
+def test_a_stalled_input_is_named_and_nothing_is_lost_when_it_resumes():
+    def transit(k, stream):              # the accelerometer stream stops for 0.5 s, then its backlog comes
+        if stream != 'acc' or k < 100:
+            return [k]
+        return [] if k < 150 else (list(range(100, 151)) if k == 150 else [k])
+    received, _, _, code, err = run_analyzer(2.5, pace=1.0, transit=transit)
+    assert code == 0, err
+    stale = [m.status[0] for _, m in received if any(kv.key == 'stale_inputs' for kv in m.status[0].values)]
+    assert len(stale) == 1 and stale[0].level == DiagnosticStatus.WARN, [s.message for s in stale]
+    assert 'stale input: no daq/accel block for seq 100' in stale[0].message
+    assert 'daq/accel came again at seq 100' in err
+    status, values = final_metrics(received)
+    assert int(values['dropped_blocks']) == 0 and int(values['ignored_blocks']) == 0, values
+    assert status.level == DiagnosticStatus.OK, status.message

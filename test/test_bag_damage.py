@@ -99,3 +99,17 @@ def test_dropped_torque_blocks_leave_out_their_samples(tmp_path):
     jump = np.flatnonzero(np.diff(m.time_s) > 1.5 / 50_000)
     assert jump.tolist() == [20 * N - 1]
     assert any('left out' in w for w in m.warnings)
+
+
+def test_a_block_recorded_twice_is_kept_once_but_two_different_blocks_of_one_seq_are_refused(tmp_path):
+    blocks = streams(n_blocks=60)
+    blocks['/bench/daq/accel'].insert(31, blocks['/bench/daq/accel'][30])      # delivered twice
+    write_block_bag(tmp_path / 'twice', blocks, 'mcap')
+    data = read_bag(tmp_path / 'twice')
+    assert data.measured('daq/accel').n_blocks == 60
+    assert any('/bench/daq/accel: 1 block(s) recorded twice' in w for w in data.warnings)
+    t0, fs, seq, channels, values = blocks['/bench/daq/encoders'][40]
+    blocks['/bench/daq/encoders'].append((t0 + 10**9, fs, seq, channels, values))   # another recording's seq 40
+    write_block_bag(tmp_path / 'mixed', blocks, 'mcap')
+    with pytest.raises(BagError, match='two different blocks with seq=40.*two recordings'):
+        read_bag(tmp_path / 'mixed')

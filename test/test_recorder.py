@@ -156,7 +156,12 @@ def test_sigkill_loses_at_most_last_second_after_recovery(env, tmp_path, storage
     pub = subprocess.Popen([sys.executable, PUBLISHER, '/bench', '4.0'], env=env,
                            stdout=subprocess.PIPE, text=True)
     assert pub.stdout.readline().strip() == 'publishing'
-    time.sleep(2.5)
+    deadline = time.monotonic() + 30
+    while ((recording.read_sidecar(bag) or {}).get('topics') or {}).get('/bench/daq/encoders', {}).get(
+            'received', 0) < 200:                  # >= 2 s of blocks flushed
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert cli(['bag-recover', bag]) == 1         # refused: its recorder is alive
     killed_at = time.monotonic()
     rec.kill()                               # SIGKILL while blocks keep coming at full rate
     rec.communicate(timeout=10)
@@ -164,8 +169,6 @@ def test_sigkill_loses_at_most_last_second_after_recovery(env, tmp_path, storage
     before_kill = sum(t < killed_at for t in result['publish_monotonic_s'])
     assert before_kill > 200
     assert not os.path.exists(os.path.join(bag, 'metadata.yaml'))
-    age = time.time() - os.path.getmtime(os.path.join(bag, recording.SIDECAR))
-    time.sleep(max(0.0, bag_recover.LIVE_S - age) + 0.1)   # bag-recover refuses a bag that looks live
     assert cli(['bag-recover', bag]) == 0
     seqs, custom = read_rosbags(bag)
     assert sorted(seqs) == MEASURED
@@ -223,3 +226,21 @@ def test_a_second_sigint_during_shutdown_still_closes_cleanly(env, tmp_path):
     seqs, custom = read_rosbags(bag)             # metadata.yaml written: the bag was closed
     assert seqs['/bench/daq/encoders'] == list(range(200))
     assert recording.read_sidecar(bag)['state'] == 'closed'
+
+
+def test_blocks_dropped_or_repeated_in_transit_are_recorded_as_received_and_counted(env, tmp_path):
+    bag = str(tmp_path / 'transit')
+    rec = start_recorder(env, bag)
+    out = subprocess.run([sys.executable, PUBLISHER, '/bench', '2.0', '--drop=50', '--repeat=80,81'], env=env,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    published = json.loads(out.stdout.strip().splitlines()[-1])['counts']
+    rc, log = stop(rec)
+    assert rc == 0, log
+    seqs, custom = read_rosbags(bag)
+    assert seqs['/bench/daq/accel'] == [k for k in range(200) if k != 50]
+    assert seqs['/bench/daq/encoders'] == sorted(list(range(200)) + [80, 81])    # raw: every message kept
+    counts = json.loads(custom[recording.COUNTS_KEY])
+    assert counts['/bench/daq/accel']['missing_blocks'] == 1 and counts['/bench/daq/accel']['repeated_blocks'] == 0
+    assert counts['/bench/daq/encoders']['repeated_blocks'] == 2
+    assert counts['/bench/daq/encoders']['received'] == published['/bench/daq/encoders'] == 202

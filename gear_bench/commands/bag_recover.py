@@ -20,6 +20,7 @@ import io
 import json
 import os
 import shutil
+import socket
 import sqlite3
 import struct
 import sys
@@ -38,7 +39,8 @@ from gear_bench.bag_reader import BLOCK_TYPE
 from gear_model import blocks
 
 
-#: a sidecar younger than this [s] means a live recorder (it is rewritten at every <= 1 s flush)
+#: a sidecar younger than this [s] means a live recorder (it is rewritten at every <= 1 s flush), when
+#: it was written on another host (on this one the recorder's pid in the sidecar is checked)
 LIVE_S = 3.0
 
 
@@ -231,6 +233,22 @@ def _decodable(data, msgtype, typestore):
     return True
 
 
+def _recorder_alive(side_path):
+    """Why the bag's recorder looks alive ('' if not): its process on this host, else a fresh sidecar."""
+    if not os.path.exists(side_path):
+        return ''
+    owner = (recording.read_sidecar(os.path.dirname(side_path)) or {}).get('recorder') or {}
+    if owner.get('host') == socket.gethostname() and owner.get('pid'):
+        try:
+            with open('/proc/%d/cmdline' % int(owner['pid']), 'rb') as f:
+                alive = b'recorder' in f.read()
+        except OSError:
+            alive = False
+        return 'process %d is running' % owner['pid'] if alive else ''
+    age = time.time() - os.path.getmtime(side_path)
+    return 'its sidecar was updated %.1f s ago' % age if age < LIVE_S else ''
+
+
 def _free_name(path):
     """``path``, or ``path.1``, ``path.2`` ... if it exists (never overwrite an earlier original)."""
     n, candidate = 0, path
@@ -248,9 +266,10 @@ def recover(bag, force=False):
     if os.path.exists(os.path.join(bag, 'metadata.yaml')) and not force:
         raise RecoverError('%s has metadata.yaml: it was closed cleanly (use --force to rebuild anyway)' % bag)
     side_path = os.path.join(bag, recording.SIDECAR)
-    if (not force and os.path.exists(side_path) and time.time() - os.path.getmtime(side_path) < LIVE_S):
-        raise RecoverError('%s was updated %.1f s ago: its recorder seems to be still running (stop it first, '
-                           'or use --force)' % (side_path, time.time() - os.path.getmtime(side_path)))
+    live = _recorder_alive(side_path)
+    if not force and live:
+        raise RecoverError('%s: its recorder seems to be still running (%s): stop it first, or use --force'
+                           % (bag, live))
     name = os.path.basename(bag)
     found = sorted(f for f in os.listdir(bag) if f.endswith(('.mcap', '.db3')))
     if len(found) != 1:

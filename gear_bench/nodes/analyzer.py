@@ -32,7 +32,11 @@ previous one (a lockstep run faster than real time) is skipped
 (``skipped_updates`` in the metrics) so the node keeps up with the blocks,
 unless no newer block follows (end of a run): then it is published late, on a
 wall-clock timer. Blocks lost anyway are counted in ``dropped_blocks``
-(status WARN).
+(status WARN); a block that comes twice, or after its seq was processed, is
+counted in ``ignored_blocks``. In real time, a measured input that stays
+missing for ``STALE_AFTER_S`` while its partners wait is named on
+``analysis/metrics`` (WARN, ``stale_inputs``) once per stall, and its return
+is logged.
 """
 import math
 import sys
@@ -75,6 +79,11 @@ PLOT_METRICS = ('dte_rms_m', 'max_dte_m', 'dte_mean_m', 'accel_rms_m_s2', 'mesh_
 #: streams arrive within a few blocks of each other; in lockstep the plant does not wait for the
 #: sensor nodes, so one may fall behind another by up to the QoS depth (1000) at full speed-up
 _PAIR_WAIT_BLOCKS = {'real_time': 150, 'lockstep': 900}
+#: real time: a measured block whose partners have not come after this long [s, wall clock] makes the
+#: analyzer say which input is stale (status WARN on analysis/metrics) while it keeps waiting
+STALE_AFTER_S = 0.25
+#: topic of each paired stream, for messages
+_STREAM_TOPICS = {'enc': 'daq/encoders', 'acc': 'daq/accel', 'torque': 'daq/torque', 'pred': 'predicted'}
 #: measured streams processed together, block by block in seq order
 _PAIRED = ('enc', 'acc', 'torque')
 
@@ -102,8 +111,12 @@ class AnalyzerNode(Node):
             'lockstep' if self.get_parameter('use_sim_time').value else 'real_time']
         self.analyzer = None          # built at the first block (its sample rate)
         self.pending = {}             # seq -> {'enc': Block, 'acc': Block}
+        self.pending_since = {}       # seq -> wall time [s, monotonic] its first block came
+        self.stale_inputs = None      # topics named in the last stale-input warning (None: all came)
+        self.real_time = not self.get_parameter('use_sim_time').value
         self.processed_seq = -1
         self.dropped_blocks = 0
+        self.ignored_blocks = 0       # a block for a seq already processed, or twice: not used
         self.skipped_updates = 0
         self.last_update_wall_s = -math.inf
         self.deferred_seq = None      # a skipped update, published if no newer block follows
@@ -121,7 +134,7 @@ class AnalyzerNode(Node):
             self.create_subscription(Float64MultiArray, p.predictor_namespace.rstrip('/') + '/predicted',
                                      self._on_predicted, BLOCK_QOS)
         # wall-clock timer: the stream may stop (end of a lockstep run) right after a skipped update
-        self.create_timer(p.min_update_interval_s or 0.1, self._publish_deferred,
+        self.create_timer(min(p.min_update_interval_s or 0.1, 0.1), self._on_timer,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info('analyzing %s/daq/* (window %.2f s, every %d blocks)%s' % (
             self.get_namespace(), p.window_s, p.publish_period_blocks,
@@ -154,9 +167,11 @@ class AnalyzerNode(Node):
     def _pair(self, block, kind):
         """Process blocks in seq order once every stream of _PAIRED has them (drop lone ones after a while)."""
         self._ensure_analyzer(block)
-        if block.seq <= self.processed_seq:
+        if block.seq <= self.processed_seq or kind in self.pending.get(block.seq, {}):
+            self.ignored_blocks += 1      # a duplicate, or later than the pairing wait
             return
         self.pending.setdefault(block.seq, {})[kind] = block
+        self.pending_since.setdefault(block.seq, time.monotonic())
         while self.pending:
             seq = min(self.pending)
             pair = self.pending[seq]
@@ -164,8 +179,12 @@ class AnalyzerNode(Node):
             if not complete and max(self.pending) - seq < self.pair_wait_blocks:
                 return
             del self.pending[seq]
+            self.pending_since.pop(seq, None)
             if self.processed_seq >= 0 and seq != self.processed_seq + 1:
                 self.dropped_blocks += seq - self.processed_seq - 1
+            if complete and self.stale_inputs:
+                self.get_logger().info('%s came again at seq %d' % (', '.join(self.stale_inputs), seq))
+                self.stale_inputs = None
             if any(kind not in pair for kind in _PAIRED):
                 self.dropped_blocks += 1
             elif not complete:
@@ -195,9 +214,32 @@ class AnalyzerNode(Node):
                     self.deferred_seq = None
                     self._publish()
 
+    def _on_timer(self):
+        self._report_stale()
+        self._publish_deferred()
+
+    def _report_stale(self):
+        """Real time: say which measured input has not come for the oldest waiting block."""
+        if not self.real_time or not self.pending:
+            return
+        seq = min(self.pending)
+        waited_s = time.monotonic() - self.pending_since[seq]
+        missing = tuple(_STREAM_TOPICS[k] for k in self.paired if k not in self.pending[seq])
+        if waited_s < STALE_AFTER_S or not missing or self.stale_inputs == missing:
+            return
+        self.stale_inputs = missing
+        text = 'stale input: no %s block for seq %d for %.2f s (waiting up to %d blocks, then dropped)' % (
+            ', '.join(missing), seq, waited_s, self.pair_wait_blocks)
+        self.get_logger().warning(text)
+        values = {'stale_inputs': ','.join(missing), 'stale_for_s': round(waited_s, 3), 'waiting_seq': seq,
+                  'dropped_blocks': self.dropped_blocks, 'ignored_blocks': self.ignored_blocks}
+        self.metrics_pub.publish(diagnostic_array(self.get_clock().now().nanoseconds,
+                                                  self.get_fully_qualified_name(), 'analyzer', WARN, text, values))
+
     def _publish_deferred(self):
         """Publish a skipped update whose window is still the newest (no block came after it)."""
-        if self.deferred_seq is not None and self.deferred_seq == self.processed_seq:
+        if (self.deferred_seq is not None and self.deferred_seq == self.processed_seq
+                and time.monotonic() - self.last_update_wall_s >= self.params.min_update_interval_s):
             self.skipped_updates -= 1
             self.deferred_seq = None
             self.last_update_wall_s = time.monotonic()
@@ -216,6 +258,7 @@ class AnalyzerNode(Node):
         metrics['latency_s'] = (now_ns - newest) * 1e-9
         metrics['newest_sample_ns'] = newest
         metrics['dropped_blocks'] = self.dropped_blocks
+        metrics['ignored_blocks'] = self.ignored_blocks
         if self.params.predictor_namespace:
             metrics['missing_predictions'] = self.missing_predictions
         metrics['skipped_updates'] = self.skipped_updates

@@ -16,6 +16,7 @@ import json
 import os
 import re
 import signal
+import socket
 import sys
 
 import rclpy
@@ -74,6 +75,7 @@ class TopicRecord:
         self.truth = truth
         self.received = 0
         self.missing_blocks = 0
+        self.repeated_blocks = 0      # seq not above the newest: a duplicate, or out of order
         self.first_seq = None
         self.last_seq = None
 
@@ -84,6 +86,9 @@ class TopicRecord:
             return
         if self.last_seq is None:
             self.first_seq = seq
+        elif seq <= self.last_seq:
+            self.repeated_blocks += 1
+            return
         elif seq > self.last_seq + 1:
             self.missing_blocks += seq - self.last_seq - 1
         self.last_seq = seq
@@ -193,23 +198,27 @@ class Recorder(Node):
         self._write_sidecar('recording')
 
     def counts(self):
-        """{topic: {type, type_hash, truth, received, missing_blocks, first_seq}}."""
+        """{topic: {type, type_hash, truth, received, missing_blocks, repeated_blocks, first_seq}}."""
         return {t: {'type': r.connection.msgtype, 'type_hash': r.connection.digest,
                     'truth': r.truth, 'received': r.received,
-                    'missing_blocks': r.missing_blocks, 'first_seq': r.first_seq}
+                    'missing_blocks': r.missing_blocks, 'repeated_blocks': r.repeated_blocks,
+                    'first_seq': r.first_seq}
                 for t, r in sorted(self.topics.items()) if r is not None}
 
     def report(self):
         """Publish the counts on ~/status."""
         counts = self.counts()
         missing = sum(c['missing_blocks'] for c in counts.values())
+        repeated = sum(c['repeated_blocks'] for c in counts.values())
         st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id=self.bag_path)
-        st.level = DiagnosticStatus.WARN if missing else DiagnosticStatus.OK
-        st.message = '%d topics, %d messages, %d missing blocks' % (
-            len(counts), sum(c['received'] for c in counts.values()), missing)
+        st.level = DiagnosticStatus.WARN if missing or repeated else DiagnosticStatus.OK
+        st.message = '%d topics, %d messages, %d missing blocks%s' % (
+            len(counts), sum(c['received'] for c in counts.values()), missing,
+            ', %d repeated (duplicate or out-of-order) blocks, recorded as received' % repeated if repeated else '')
         for t, c in counts.items():
             st.values.append(KeyValue(key=t + ' received[msg]', value=str(c['received'])))
             st.values.append(KeyValue(key=t + ' missing[block]', value=str(c['missing_blocks'])))
+            st.values.append(KeyValue(key=t + ' repeated[block]', value=str(c['repeated_blocks'])))
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(msg)
@@ -217,7 +226,8 @@ class Recorder(Node):
     def _write_sidecar(self, state):
         recording.write_sidecar(self.bag_path, {
             'state': state, 'storage': self.storage, 'namespace': self.namespace or '/',
-            'truth_recorded': self.record_truth, 'topics': self.counts()})
+            'truth_recorded': self.record_truth, 'topics': self.counts(),
+            'recorder': {'host': socket.gethostname(), 'pid': os.getpid()}})
 
     def close(self):
         """Write metadata (custom_data: truth topics, counts) and close the bag."""

@@ -1,0 +1,204 @@
+"""Faults injected on purpose (docs/reliability.md): what the bench, `gear-bench up` and the bag do.
+
+Every case runs real node processes. Waits are on events (the recorder's
+sidecar counts, status messages, process exits), not on wall time.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import Float64
+
+from gear_bench import recording
+from gear_bench.bag_reader import read_bag
+from gear_bench.commands import bag_recover
+from gear_bench.launcher import SUITE
+from gear_bench.ros_io import DEFAULT_QOS
+from gear_model.blocks import parse_sample_label
+from test_nodes import Collector, Procs, context, status_values  # noqa: F401 (context: a fixture)
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MEASURED = ('daq/encoders', 'daq/torque', 'daq/accel', 'drive/block', 'brake/block')
+
+
+class Up:
+    """`gear-bench up` in its own process, as a user runs it."""
+
+    def __init__(self, tmp_path, *args, name='up'):
+        self.bag = str(tmp_path / (name + '_bag'))
+        self.log_dir = str(tmp_path / (name + '_logs'))
+        self.proc = subprocess.Popen(
+            [sys.executable, '-m', 'gear_bench.cli', 'up', '--log-dir', self.log_dir] + list(args),
+            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.pids = {}
+
+    def wait_started(self, timeout_s=120.0):
+        """Read stdout up to the 'started:' line; return {node: pid}."""
+        deadline = time.monotonic() + timeout_s
+        for line in self.proc.stdout:
+            if line.startswith('started: '):
+                for item in line[len('started: '):].strip().split(', '):
+                    name, pid = item.split(' (pid ')
+                    self.pids[name] = int(pid.rstrip(')'))
+                return self.pids
+            assert time.monotonic() < deadline, 'gear-bench up did not start'
+        raise AssertionError('gear-bench up ended before starting: %s' % self.proc.stderr.read())
+
+    def recorded(self, topic='daq/encoders'):
+        """Blocks of ``topic`` the recorder counted at its last flush."""
+        side = recording.read_sidecar(self.bag) or {}
+        return ((side.get('topics') or {}).get('/bench/' + topic) or {}).get('received', 0)
+
+    def wait_recorded(self, n_blocks, timeout_s=60.0):
+        deadline = time.monotonic() + timeout_s
+        while self.recorded() < n_blocks:
+            assert self.proc.poll() is None, self.proc.communicate()
+            assert time.monotonic() < deadline, 'recorder at %d blocks' % self.recorded()
+            time.sleep(0.05)
+        side = recording.read_sidecar(self.bag)
+        return {t: c['received'] for t, c in side['topics'].items()}
+
+    def finish(self, timeout_s=60.0):
+        out, err = self.proc.communicate(timeout=timeout_s)
+        return self.proc.returncode, out, err
+
+
+def seqs_in_bag(bag):
+    """{topic: [seq, ...]} of the block topics in a bag."""
+    out = {}
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
+        for conn, _, raw in r.messages():
+            if conn.topic.split('/bench/', 1)[-1] in MEASURED:
+                label = r.deserialize(raw, conn.msgtype).layout.dim[0].label
+                out.setdefault(conn.topic, []).append(parse_sample_label(label)[2])
+    return out
+
+
+# ----------------------------------------------------------------------------- a node killed with -9
+
+@pytest.mark.parametrize('node', SUITE + ('recorder',))
+def test_a_node_killed_with_sigkill_stops_the_bench_and_keeps_everything_recorded_before(node, tmp_path):
+    up = Up(tmp_path, '--duration', '30', '--record', str(tmp_path / 'up_bag'))
+    pids = up.wait_started()
+    before = up.wait_recorded(100)                 # >= 1 s of blocks flushed to the bag
+    os.kill(pids[node], signal.SIGKILL)
+    rc, out, err = up.finish()
+    assert rc == 1, out + err
+    assert 'node %s exited with code -9 (killed by SIGKILL) while the bench was running: the bench was stopped' \
+        % node in err, err
+    others = [n for n in pids if n != node]
+    assert not [n for n in others if 'node %s exited' % n in err or '%s exited with code' % n in err], err
+    if node == 'recorder':
+        assert 'bag-recover %s' % up.bag in err
+        assert bag_recover.recover(up.bag)['counts']
+    data = read_bag(up.bag)                         # the bag is closed (or recovered) and readable
+    seqs = seqs_in_bag(up.bag)
+    for topic, n in before.items():
+        if topic.split('/bench/', 1)[1] in MEASURED:
+            got = seqs[topic]
+            first = got[0]
+            assert got == list(range(first, first + len(got))), topic   # no hole before the stop
+            assert len(got) >= n, (topic, len(got), n)                 # nothing recorded before the fault lost
+    assert data.measured('daq/encoders').n_blocks >= before['/bench/daq/encoders']
+
+
+# ----------------------------------------------------------------------------- a sensor stream stalls
+
+def test_a_sensor_stream_that_stops_for_half_a_second_is_named_stale_and_nothing_is_lost(tmp_path):
+    up = Up(tmp_path, '--duration', '4', '--record', str(tmp_path / 'up_bag'))
+    pids = up.wait_started()
+    up.wait_recorded(100)
+    os.kill(pids['accelerometer'], signal.SIGSTOP)     # the accelerometer's DAQ channel stops ...
+    time.sleep(0.5)
+    os.kill(pids['accelerometer'], signal.SIGCONT)     # ... and resumes with its backlog
+    rc, out, err = up.finish()
+    assert rc == 0, out + err
+    seqs = seqs_in_bag(up.bag)
+    assert seqs['/bench/daq/accel'] == list(range(400))              # every block recorded
+    stale = []
+    with AnyReader([Path(up.bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
+        conns = [c for c in r.connections if c.topic == '/bench/analysis/metrics']
+        for conn, _, raw in r.messages(connections=conns):
+            status = r.deserialize(raw, conn.msgtype).status[0]
+            if status.message.startswith('stale input'):
+                stale.append(status)
+    assert stale and 'no daq/accel block' in stale[0].message, [s.message for s in stale]
+    assert stale[0].level == 1                                   # WARN (rosbags decodes the byte as int)
+    with open(os.path.join(up.log_dir, 'analyzer.log')) as f:
+        assert 'daq/accel came again' in f.read()
+
+
+# ----------------------------------------------------------------------------- a second bench
+
+def test_a_second_bench_on_the_same_namespace_is_refused_naming_the_other_bench(tmp_path):
+    first = Up(tmp_path, '--duration', 'inf', name='first')
+    first.wait_started()
+    try:
+        second = Up(tmp_path, '--duration', '3', '--record', str(tmp_path / 'second_bag'), name='second')
+        rc, out, err = second.finish(timeout_s=120)
+        assert rc == 1, out + err
+        assert 'another bench is publishing on /bench in ROS_DOMAIN_ID=' in err, err
+        assert '--namespace /bench2' in err
+    finally:
+        first.proc.send_signal(signal.SIGINT)
+        rc_first, out_first, err_first = first.finish()
+    # the first bench either never saw the second (refused before its nodes started) or names it too
+    assert rc_first == 0 or 'another bench is publishing on /bench' in err_first, out_first + err_first
+
+
+# ----------------------------------------------------------------------------- setpoints and watchdog
+
+def test_bad_setpoints_are_refused_and_the_watchdog_ramps_the_loaded_drive_down(context, tmp_path):
+    collector = Collector(context)
+    brake_pub = collector.node.create_publisher(Float64, 'brake/setpoint_nm', DEFAULT_QOS)
+    procs = Procs(str(tmp_path))
+    common = ['use_sim_time:=true']
+    try:
+        procs.start('servo_drive', 'servo_drive', common + ['setpoint_rpm:=300.0', 'watchdog_timeout_s:=1.0'])
+        procs.start('brake', 'brake', common + ['setpoint_nm:=15.0'])
+        procs.start('gear_pair', 'gear_pair', common + [
+            'speed_up:=1.0', 'duration_s:=3.0', "start_subscribers:=['truth/plant=3','drive/status=1']"])
+        assert collector.spin_until(lambda: collector.setpoint_pub.get_subscription_count() > 0
+                                    and brake_pub.get_subscription_count() > 0
+                                    and collector.last_seq('drive/block') > 40, 60.0, procs)
+        for value in (float('nan'), -50.0, 5000.0):
+            collector.setpoint_pub.publish(Float64(data=value))
+        for value in (float('nan'), -1.0, 1000.0):
+            brake_pub.publish(Float64(data=value))
+        assert collector.spin_until(lambda: collector.last_seq('drive/block') >= 280, 60.0, procs)
+        collector.spin_until(lambda: False, 0.2)
+    finally:
+        exits = procs.stop(lambda name: signal.SIGTERM)
+        collector.close()
+    assert all(code == 0 for code, _ in exits.values()), exits
+    drive = collector.status['drive/status']
+    brake = collector.status['brake/status']
+    drive_msgs = [m.status[0].message for m in drive]
+    brake_msgs = [m.status[0].message for m in brake]
+    for text in ('setpoint nan rpm refused', 'setpoint -50.0 rpm refused', 'setpoint 5000 rpm refused'):
+        assert any(text in m for m in drive_msgs), (text, drive_msgs)
+    for text in ('torque setpoint nan N m refused', 'torque setpoint -1.0 N m refused',
+                 'torque setpoint 1000.0 N m refused'):
+        assert any(text in m for m in brake_msgs), (text, brake_msgs)
+    refused = [m for m in drive if 'refused' in m.status[0].message]
+    assert all(status_values(m)['setpoint[rpm]'] == '300.0' for m in refused)    # the old setpoint stays
+    speeds = {b.seq: b.channel('motor_speed[rpm]')[0] / 5.0 for b in collector.blocks['drive/block']}
+    torques = {b.seq: b.channel('brake_torque[N*m]')[0] for b in collector.blocks['brake/block']}
+    # running near 300 rpm while the brake soft-starts towards 15 N m (the speed loop droops a few %)
+    assert speeds[95] == pytest.approx(300.0, rel=0.05) and torques[95] > 12.0
+    tripped = [m for m in drive if status_values(m)['state'] == 'watchdog']
+    assert tripped and tripped[0].status[0].level == DiagnosticStatus.ERROR
+    t_trip = tripped[0].header.stamp.sec + tripped[0].header.stamp.nanosec * 1e-9
+    assert t_trip == pytest.approx(1.0, abs=0.03)             # refused setpoints do not feed the watchdog
+    assert max(speeds[s] for s in speeds if s > 250) < 5.0    # ramped down to standstill under load
+    drive_off = {b.seq: b.channel('drive_enabled[-]')[0] for b in collector.blocks['drive/block']}
+    assert drive_off[max(drive_off)] == 0.0                   # the drive output is off at standstill
+    assert torques[max(torques)] == pytest.approx(15.0, rel=0.05)   # the brake holds its setpoint
