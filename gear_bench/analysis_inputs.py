@@ -16,7 +16,7 @@ from gear_model.compare import default_model_path
 from gear_model.model import GearPairModel
 from gear_model.parameters import ParameterError
 
-__all__ = ['InputError', 'load_model', 'load_inputs']
+__all__ = ['InputError', 'load_model', 'load_inputs', 'check_output', 'add_window_argument', 'parse_window']
 
 
 class InputError(ValueError):
@@ -38,14 +38,33 @@ def load_model(model_path=None):
                          % (path, exc.strerror or exc)) from None
 
 
-def load_inputs(bag_path, model_path=None):
-    """``(measurement, model, chain, model_path)`` for an analysis of ``bag_path``.
+def parse_window(text):
+    """``--window START:END`` [s] -> (start, end); InputError naming the fix."""
+    if text is None:
+        return None
+    try:
+        start, end = (float(x) for x in text.split(':'))
+    except ValueError:
+        raise InputError('--window %r: give START:END in seconds from the bag\'s start, e.g. 0:60' % text) from None
+    return start, end
+
+
+def add_window_argument(parser):
+    """The ``--window START:END`` option of compare, calibrate and diagnose."""
+    parser.add_argument('--window', metavar='START:END', default=None,
+                        help='analyse only the messages stamped START..END s after the bag\'s first one '
+                             '(a bag too long to read whole)')
+
+
+def load_inputs(bag_path, model_path=None, window=None):
+    """``(measurement, model, chain, model_path)`` for an analysis of ``bag_path``
+    (``window``: the ``--window`` text, or None for the whole bag).
 
     The chain's source and any fallback are appended to ``measurement.warnings``.
     """
     model, path = load_model(model_path)
     try:
-        measurement = load_measurement(bag_path)
+        measurement = load_measurement(bag_path, window_s=parse_window(window))
     except (BagError, ParameterError) as exc:
         raise InputError(str(exc)) from None
     except OSError as exc:
@@ -56,3 +75,20 @@ def load_inputs(bag_path, model_path=None):
         raise InputError('%s: %s' % (bag_path, exc)) from None
     measurement.warnings.extend(warnings)
     return measurement, model, chain, path
+
+
+def check_output(path, option, directory=False):
+    """InputError before any work if ``path`` (a file, or with ``directory`` a directory to
+    create or fill) cannot be written: its parent must be an existing, writable directory."""
+    path = os.path.abspath(path)
+    if directory and os.path.isdir(path):
+        parent = path
+    elif os.path.isdir(path):
+        raise InputError('%s %s is a directory: give a file name' % (option, path))
+    else:
+        parent = os.path.dirname(path)
+    if not os.path.isdir(parent):
+        raise InputError('%s %s: the directory %s does not exist; create it or give another path'
+                         % (option, path, parent))
+    if not os.access(parent, os.W_OK):
+        raise InputError('%s %s: the directory %s is not writable' % (option, path, parent))

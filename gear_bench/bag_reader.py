@@ -35,7 +35,7 @@ from gear_model.actuators import DRIVE_BLOCK_CHANNELS
 from gear_model.measurement import Measurement
 from gear_model.parameters import ParameterError
 
-__all__ = ['BagError', 'TopicSamples', 'BagData', 'read_bag', 'load_measurement',
+__all__ = ['BagError', 'TopicSamples', 'BagData', 'read_bag', 'load_measurement', 'available_memory_bytes',
            'BLOCK_TYPE', 'REQUIRED_TOPICS', 'OPTIONAL_TOPICS']
 
 BLOCK_TYPE = 'std_msgs/msg/Float64MultiArray'
@@ -212,11 +212,11 @@ def _assemble(topic, decoded, warnings):
     return TopicSamples(topic, first.channels, time_ns, data, first.fs_hz, len(decoded), dropped, gaps)
 
 
-def _messages(reader, connections, path):
+def _messages(reader, connections, path, start_ns=None, stop_ns=None):
     """(connection, message) in time order; damage in the storage file raises :class:`BagError`."""
     count = 0
     try:
-        for conn, _, raw in reader.messages(connections=connections):
+        for conn, _, raw in reader.messages(connections=connections, start=start_ns, stop=stop_ns):
             msg = reader.deserialize(raw, conn.msgtype)
             count += 1
             yield conn, msg
@@ -228,7 +228,49 @@ def _messages(reader, connections, path):
                        'keeps the damaged file' % (path, count, type(exc).__name__, exc, path)) from None
 
 
-def read_bag(path, include_truth=False, topics=None):
+#: memory an analysis takes per byte of the bag's storage file (decoded blocks, concatenated
+#: samples and the measurement's columns; measured on 10 s bags: ~2.3)
+MEMORY_PER_STORAGE_BYTE = 3.0
+
+
+def available_memory_bytes():
+    """Memory available to this process now [bytes] (Linux MemAvailable; else the physical total)."""
+    try:
+        with open('/proc/meminfo') as f:
+            for line in f:
+                if line.startswith('MemAvailable:'):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES')
+
+
+def _window_ns(path, reader, window_s):
+    """(start, stop) message timestamps [ns] of ``window_s`` = (start, end) [s from the bag's start];
+    a BagError if the bag is too large to read whole, or the window is empty."""
+    duration_s = reader.duration * 1e-9
+    if window_s is not None:
+        start_s, end_s = window_s
+        if not (0.0 <= start_s < end_s) or start_s >= duration_s:
+            raise BagError('window %g:%g s is empty: the bag %s lasts %.2f s; give START:END with '
+                           '0 <= START < END and START < %.2f' % (start_s, end_s, path, duration_s, duration_s))
+        fraction = (min(end_s, duration_s) - start_s) / duration_s if duration_s > 0 else 1.0
+    else:
+        fraction = 1.0
+    size = sum(os.path.getsize(os.path.join(path, f)) for f in os.listdir(path) if f.endswith(('.mcap', '.db3')))
+    need, available = MEMORY_PER_STORAGE_BYTE * size * fraction, available_memory_bytes()
+    if need > available:
+        seconds = duration_s * fraction * available / need / 2      # half of what fits
+        raise BagError('bag %s (%.3g GB, %.0f s) needs ~%.3g GB of memory to analyse %s, %.3g GB are available: '
+                       'analyse a window of it, e.g. --window 0:%.3g [s]' % (
+                           path, size / 1e9, duration_s, need / 1e9, 'whole' if window_s is None else 'this window',
+                           available / 1e9, seconds))
+    if window_s is None:
+        return None, None
+    return reader.start_time + int(window_s[0] * 1e9), reader.start_time + int(window_s[1] * 1e9)
+
+
+def read_bag(path, include_truth=False, topics=None, window_s=None):
     """Read the block topics of a gear_bench bag.
 
     Parameters
@@ -239,6 +281,9 @@ def read_bag(path, include_truth=False, topics=None):
         Also read ground-truth topics (``<ns>/truth/**``); for tests only.
     topics : list of str, optional
         Relative topic names to read (default: all measured block topics).
+    window_s : (float, float), optional
+        Read only the messages stamped within (start, end) [s] from the bag's first
+        message (a long bag that does not fit in memory whole).
 
     Returns
     -------
@@ -300,7 +345,8 @@ def read_bag(path, include_truth=False, topics=None):
         sensor_texts = []
         conns = [c for c in reader.connections if c.topic in wanted
                  or (c.topic == sensor_topic and c.msgtype == 'std_msgs/msg/String')]
-        for conn, msg in _messages(reader, conns, path):
+        start_ns, stop_ns = _window_ns(path, reader, window_s)
+        for conn, msg in _messages(reader, conns, path, start_ns, stop_ns):
             if conn.topic == sensor_topic:
                 sensor_texts.append(msg.data)
                 continue
@@ -336,10 +382,11 @@ def read_bag(path, include_truth=False, topics=None):
     return bag
 
 
-def load_measurement(path, **segment_options):
-    """Read a bag and build :class:`gear_model.measurement.Measurement` (segments found).
+def load_measurement(path, window_s=None, **segment_options):
+    """Read a bag (or its ``window_s``, see :func:`read_bag`) and build
+    :class:`gear_model.measurement.Measurement` (segments found).
 
     ``segment_options`` go to :func:`gear_model.measurement.find_segments`.
     """
-    bag = read_bag(path)
+    bag = read_bag(path, window_s=window_s)
     return Measurement.from_bag(bag, **segment_options)

@@ -39,7 +39,9 @@ from gear_bench import recording
 from gear_bench.nodes.analyzer import PLOT_METRICS
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
 from gear_model import blocks
-from gear_model.actuators import PLC_IO_DELAY_SCANS, load_scenario
+from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ServoDrive,
+                                  ServoDriveParameters, load_scenario)
+from gear_model.parameters import ParameterError
 
 #: bench nodes in start order (gear_pair last: it gates its start on its subscribers)
 SUITE = ('servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer', 'analyzer', 'gear_pair')
@@ -308,6 +310,7 @@ class Bench:
         self.log_dir = log_dir or tempfile.mkdtemp(prefix='gear_bench_run_')
         os.makedirs(self.log_dir, exist_ok=True)
         self.stop_timeout_s = stop_timeout_s
+        self._check_program()
         self.processes = {}
         self.sequencer = None
         self.returncodes = None
@@ -443,13 +446,41 @@ class Bench:
                 return
             time.sleep(0.1)
 
-    def _block_period_ns(self):
-        """Plant block period [ns] from the params file and overrides."""
+    def _file_parameters(self, node):
+        """``node``'s parameters from the params file with this run's overrides."""
         with open(self.params_file) as f:
             tree = yaml.safe_load(f) or {}
-        gp = dict((tree.get('/**/gear_pair') or {}).get('ros__parameters') or {})
-        gp.update(self.overrides.get('gear_pair', {}))
+        params = dict((tree.get('/**/' + node) or {}).get('ros__parameters') or {})
+        params.update(self.overrides.get(node, {}))
+        return params
+
+    def _block_period_ns(self):
+        """Plant block period [ns] from the params file and overrides."""
+        gp = self._file_parameters('gear_pair')
         return int(gp.get('block_samples', 500)) * 10**9 // int(gp.get('sample_rate_hz', 50_000))
+
+    def _check_program(self):
+        """BenchError, before any node starts, for a program step the drive's or the brake's interlocks
+        would refuse or the plant model cannot run (a real contact ratio >= 2)."""
+        where = 'scenario %s' % self.scenario_path
+        try:
+            drive = ServoDrive(ServoDriveParameters.from_mapping(self._file_parameters('servo_drive')))
+            brake = MagneticPowderBrake(BrakeParameters.from_mapping(self._file_parameters('brake')))
+            plant = self.scenario.plant_model()
+        except ParameterError as exc:
+            raise BenchError('%s: %s (parameters from %s)' % (where, exc, self.params_file)) from None
+        for i, op in enumerate(self.scenario.operating_points):
+            step = '%s operating_points[%d] (%g rpm, %g N m)' % (where, i, op.pinion_speed_rpm, op.input_torque_nm)
+            ok, reason = drive.request_setpoint(op.pinion_speed_rpm, None)
+            if ok:
+                ok, reason = brake.request_torque(op.input_torque_nm * self.scenario.gear_ratio)
+            if not ok:
+                raise BenchError('%s: the bench would refuse it: %s; change the step or the interlock parameters '
+                                 'in %s' % (step, reason, self.params_file))
+            try:
+                plant.build_spec(op.input_torque_nm, op.pinion_speed_rpm)
+            except ParameterError as exc:
+                raise BenchError('%s: the plant model cannot run it: %s' % (step, exc)) from None
 
     def _wait_until(self, condition, what, timeout_s=60.0):
         """Poll ``condition`` every 0.1 s; BenchError naming ``what`` on timeout or a node exit."""

@@ -582,7 +582,10 @@ def load_scenario(path):
     if unknown:
         raise ParameterError('scenario.plant.' + unknown[0], plant[unknown[0]],
                              'unknown key; valid: model, hidden_effects, overrides')
-    model_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), plant['model']))
+    model_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), str(plant['model'])))
+    if not os.path.isfile(model_path):
+        raise ParameterError('scenario.plant.model', plant['model'],
+                             f'path of an existing model YAML relative to the scenario file (no file at {model_path})')
     with open(model_path, encoding='utf-8') as fh:
         model_tree = yaml.safe_load(fh) or {}
     effects = dict(model_tree.get('effects') or {})

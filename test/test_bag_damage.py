@@ -7,6 +7,7 @@ import pytest
 from mcap.records import ChunkIndex
 from mcap.stream_reader import StreamReader
 
+from gear_bench import bag_reader
 from gear_bench.bag_reader import BagError, read_bag
 from gear_bench.commands import bag_recover
 from gear_bench.synth_bag import write_block_bag
@@ -113,3 +114,38 @@ def test_a_block_recorded_twice_is_kept_once_but_two_different_blocks_of_one_seq
     write_block_bag(tmp_path / 'mixed', blocks, 'mcap')
     with pytest.raises(BagError, match='two different blocks with seq=40.*two recordings'):
         read_bag(tmp_path / 'mixed')
+
+
+def test_a_bag_too_large_for_memory_is_refused_naming_a_window_that_fits(tmp_path, monkeypatch):
+    write_block_bag(tmp_path / 'long', streams(n_blocks=100), 'mcap')
+    size = os.path.getsize(storage_file(str(tmp_path / 'long')))
+    monkeypatch.setattr(bag_reader, 'available_memory_bytes', lambda: int(1.5 * size))   # a small machine
+    with pytest.raises(BagError, match=r'needs ~.* GB of memory.*--window 0:[\d.]+ \[s\]') as error:
+        read_bag(tmp_path / 'long')
+    start, end = (float(x) for x in str(error.value).rsplit('--window ', 1)[1].split()[0].split(':'))
+    data = read_bag(tmp_path / 'long', window_s=(start, end))        # the window it names fits
+    assert 0 < data.measured('daq/encoders').n_blocks < 100
+
+
+def test_a_window_reads_the_messages_stamped_in_it(tmp_path):
+    write_block_bag(tmp_path / 'bag', streams(n_blocks=100), 'mcap')
+    whole = read_bag(tmp_path / 'bag').measured('daq/encoders')
+    part = read_bag(tmp_path / 'bag', window_s=(0.3, 0.8)).measured('daq/encoders')
+    # blocks are stamped with their last sample: those ending in [0.3, 0.8) s after the first stamp
+    assert part.n_blocks == 50 and part.time_ns[0] == whole.time_ns[30 * N]
+    with pytest.raises(BagError, match='window 5:6 s is empty: the bag .* lasts 1.00 s'):
+        read_bag(tmp_path / 'bag', window_s=(5.0, 6.0))
+
+
+def test_bags_without_the_bench_topics_name_what_they_hold(tmp_path):
+    foreign = {'/robot/joint_states_blocks': streams(n_blocks=5)['/bench/daq/encoders']}
+    write_block_bag(tmp_path / 'foreign', foreign, 'mcap')
+    with pytest.raises(BagError, match=r'no <ns>/daq/encoders topic \(topics: /robot/joint_states_blocks\)'):
+        read_bag(tmp_path / 'foreign')
+    empty = {t: [] for t in streams(n_blocks=1)}
+    write_block_bag(tmp_path / 'empty', empty, 'mcap')
+    with pytest.raises(BagError, match='/bench/daq/encoders is in the bag but has no messages'):
+        read_bag(tmp_path / 'empty')
+    elsewhere = {t.replace('/bench/', '/rig2/'): b for t, b in streams(n_blocks=40).items()}
+    write_block_bag(tmp_path / 'rig2', elsewhere, 'mcap')
+    assert read_bag(tmp_path / 'rig2').namespace == '/rig2'          # any namespace, found from the topics

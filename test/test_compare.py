@@ -161,6 +161,24 @@ def test_compare_command_bad_input_is_one_line(tmp_path):
     assert 'Traceback' not in out.stderr
 
 
+@pytest.mark.parametrize('argv, message', [
+    (['compare', '{bag}', '--report', '/nonexistent/report'],
+     'gear-bench compare: error: --report /nonexistent/report: the directory /nonexistent does not exist'),
+    (['diagnose', '{bag}', '--write', '/nonexistent/m.yaml'],
+     'gear-bench diagnose: error: --write /nonexistent/m.yaml: the directory /nonexistent does not exist'),
+    (['calibrate', '{bag}', '--write', '{tmp}'], 'gear-bench calibrate: error: --write {tmp} is a directory'),
+    (['compare', '{bag}', '--window', '3'], "gear-bench compare: error: --window '3': give START:END"),
+    (['diagnose', '{bag}', '--window', '50:60'], 'gear-bench diagnose: error: window 50:60 s is empty'),
+])
+def test_analysis_commands_check_their_outputs_and_window_before_any_work(runout_bag, tmp_path, argv, message):
+    fill = {'bag': str(runout_bag[2]), 'tmp': str(tmp_path)}
+    out = subprocess.run([sys.executable, '-m', 'gear_bench.cli'] + [a.format(**fill) for a in argv],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.startswith(message.format(**fill)), out.stderr
+    assert 'Traceback' not in out.stderr
+
+
 def test_dropped_blocks_are_reported_and_no_condition_spans_them(model, tmp_path):
     from gear_bench.bag_reader import read_bag
     from gear_bench.synth_bag import write_block_bag

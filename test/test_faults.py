@@ -202,3 +202,36 @@ def test_bad_setpoints_are_refused_and_the_watchdog_ramps_the_loaded_drive_down(
     drive_off = {b.seq: b.channel('drive_enabled[-]')[0] for b in collector.blocks['drive/block']}
     assert drive_off[max(drive_off)] == 0.0                   # the drive output is off at standstill
     assert torques[max(torques)] == pytest.approx(15.0, rel=0.05)   # the brake holds its setpoint
+
+
+# ----------------------------------------------------------------------------- an actuator dies (ros2 launch)
+
+def test_without_drive_commands_the_real_time_plant_coasts_against_the_brake_and_says_so(context, tmp_path):
+    """Run by hand or by `ros2 launch` (which keeps the other nodes running), a dead drive leaves
+    the plant without commands: after 10 scans its output is off and gear_pair/status is ERROR."""
+    collector = Collector(context)
+    procs = Procs(str(tmp_path))
+    try:
+        procs.start('servo_drive', 'servo_drive', ['setpoint_rpm:=300.0', 'watchdog_timeout_s:=60.0'])
+        procs.start('brake', 'brake', ['setpoint_nm:=10.0'])
+        procs.start('gear_pair', 'gear_pair', ["start_subscribers:=['truth/plant=3']"])
+        assert collector.spin_until(lambda: collector.last_seq('truth/plant') > 150, 60.0, procs)
+        procs.procs['servo_drive'].kill()
+        procs.procs['servo_drive'].wait(10)
+        del procs.procs['servo_drive']
+        killed_seq = collector.last_seq('truth/plant')
+        assert collector.spin_until(lambda: any(
+            m.status[0].level == DiagnosticStatus.ERROR for m in collector.status['gear_pair/status']), 10.0)
+        assert collector.spin_until(lambda: collector.last_seq('truth/plant') > killed_seq + 100, 10.0)
+    finally:
+        exits = procs.stop(lambda name: signal.SIGTERM)
+        collector.close()
+    assert all(code == 0 for code, _ in exits.values()), exits
+    error = next(m.status[0] for m in collector.status['gear_pair/status']
+                 if m.status[0].level == DiagnosticStatus.ERROR)
+    assert error.message.startswith('no drive command since block') and 'the pinion coasts' in error.message
+    speed = {b.seq: b.channel('pinion_speed[rad/s]').mean() * 30 / 3.141592653589793
+             for b in collector.blocks['truth/plant']}
+    assert speed[killed_seq - 20] == pytest.approx(300.0, rel=0.05)
+    assert speed[max(speed)] < 0.5 * speed[killed_seq - 20]      # coasting down against the brake
+    assert 'no drive command for' in exits['gear_pair'][1]        # logged once, as an error

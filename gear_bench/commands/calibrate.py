@@ -12,7 +12,7 @@ import json
 import os
 import sys
 
-from gear_bench.analysis_inputs import InputError, load_inputs
+from gear_bench.analysis_inputs import InputError, add_window_argument, check_output, load_inputs
 from gear_model.calibration import calibrate
 from gear_model.parameters import ParameterError
 
@@ -23,6 +23,7 @@ def add_arguments(p):
                    help='model to calibrate (default: config/models/paper.yaml)')
     p.add_argument('--write', metavar='M_cal.yaml', required=True, help='the calibrated model file to write')
     p.add_argument('--json', action='store_true', help='print the calibration as JSON')
+    add_window_argument(p)
 
 
 def _table(cal):
@@ -40,7 +41,8 @@ def _table(cal):
 
 def run(args):
     try:
-        measurement, model, chain, model_path = load_inputs(args.bag, args.model)
+        check_output(args.write, '--write')
+        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window)
         cal = calibrate(measurement, model, chain)
     except InputError as exc:
         print('gear-bench calibrate: error: %s' % exc, file=sys.stderr)

@@ -11,7 +11,7 @@ fix, ready for the next round.
 import json
 import sys
 
-from gear_bench.analysis_inputs import InputError, load_inputs
+from gear_bench.analysis_inputs import InputError, add_window_argument, check_output, load_inputs
 from gear_model.diagnosis import FIT_WHEEL_REVOLUTIONS, diagnose
 from gear_model.parameters import ParameterError
 
@@ -26,6 +26,7 @@ def add_arguments(p):
                    help='write the model with the verdict\'s effect (or recalibration) fitted')
     p.add_argument('--fit-wheel-revolutions', type=int, default=FIT_WHEEL_REVOLUTIONS,
                    metavar='N', help='wheel revolutions per condition used by the fits (default %(default)s)')
+    add_window_argument(p)
 
 
 def _table(result):
@@ -60,7 +61,9 @@ def fixed_model(result):
 
 def run(args):
     try:
-        measurement, model, chain, model_path = load_inputs(args.bag, args.model)
+        if args.write:
+            check_output(args.write, '--write')
+        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window)
         result = diagnose(measurement, model, chain, fit_wheel_revolutions=args.fit_wheel_revolutions)
     except (InputError, ParameterError) as exc:
         print('gear-bench diagnose: error: %s' % exc, file=sys.stderr)

@@ -35,7 +35,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from gear_bench.node_common import (OK, WARN, NodeParameterError, ParamSpec, build_physics,
+from gear_bench.node_common import (ERROR, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node,
                                     time_msg)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
@@ -83,6 +83,12 @@ IDLE_STATUS_PERIOD_S = 0.2
 MAX_HELD_GAP_S = 1.0
 #: Predictor: blocks after a rejected or missing measured block during which the status is WARN.
 PROBLEM_WARN_BLOCKS = 100
+#: real time: blocks without a drive or brake command after which its controller is taken as gone
+#: (10 PLC scans = 0.1 s; a healthy bench is 0-2 scans late under load)
+COMMAND_TIMEOUT_BLOCKS = 10
+#: the plant's input without that controller: drive output off (coasting), brake released
+_SAFE_COMMAND = {'drive': None, 'brake': 0.0}
+_SAFE_STATE = {'drive': 'drive output off, the pinion coasts', 'brake': 'brake released (no excitation)'}
 
 
 def _parse_gates(node, entries):
@@ -150,6 +156,8 @@ class GearPairNode(Node):
         self._drive = {}             # seq -> speed reference [rad/s] at the input shaft, None = drive off
         self._brake = {}             # seq -> brake torque [N m]
         self._last_command = {'drive': None, 'brake': 0.0}   # real time: newest applied
+        self._last_command_seq = {}                           # real time: its seq
+        self.lost_commands = {}       # real time: actuator -> block from which its commands stopped
         self.exit_code = 0
         self.blocks = 0
         self.overruns = 0
@@ -252,16 +260,29 @@ class GearPairNode(Node):
             return self._latest('drive', self._drive, k), self._latest('brake', self._brake, k)
 
     def _latest(self, name, commands, k):
-        """Newest command with seq <= k (real time); counts a command that is not for block k."""
+        """Newest command with seq <= k (real time); counts a command that is not for block k.
+
+        When an actuator's commands stop for COMMAND_TIMEOUT_BLOCKS blocks its controller is taken
+        as gone: the drive's output off (the pinion coasts), the brake released (no excitation).
+        """
         usable = [s for s in commands if s <= k]
         if not usable or max(usable) < k:
             self.late_commands += 1
         if usable:
             newest = max(usable)
             self._last_command[name] = commands[newest]
+            self._last_command_seq[name] = newest
             for old in usable:
                 if old < newest:
                     del commands[old]
+        silent = k - self._last_command_seq.get(name, k)      # an actuator never seen is not lost
+        if silent > COMMAND_TIMEOUT_BLOCKS:
+            if name not in self.lost_commands:
+                self.lost_commands[name] = k
+                self.get_logger().error('no %s command for %d blocks: %s' % (name, silent, _SAFE_STATE[name]))
+            return _SAFE_COMMAND[name]
+        if self.lost_commands.pop(name, None) is not None:
+            self.get_logger().info('%s commands again from block %d' % (name, k))
         return self._last_command[name]
 
     def _pace(self, k, t_start):
@@ -398,8 +419,10 @@ class GearPairNode(Node):
         # predictor: WARN for a second of blocks after a rejected or missing measured block
         bad_data = self.last_problem and self.blocks - self._problem_blocks < PROBLEM_WARN_BLOCKS
         rebuild_error = self.plant.last_rebuild_error if self.plant is not None else ''
-        level = WARN if lagging or stalled or bad_data or rebuild_error else OK
-        message = ('lagging %.3f s behind real time' % self.lag_s if lagging
+        level = ERROR if self.lost_commands else WARN if lagging or stalled or bad_data or rebuild_error else OK
+        message = ('; '.join('no %s command since block %d: %s' % (n, k, _SAFE_STATE[n])
+                             for n, k in sorted(self.lost_commands.items())) if self.lost_commands
+                   else 'lagging %.3f s behind real time' % self.lag_s if lagging
                    else self.last_problem if bad_data
                    else 'stiffness kept: ' + rebuild_error if rebuild_error else self.waiting_for or 'running')
         values = {'mode': self.params.mode, 'lockstep': self.lockstep, 'source': self.label,
