@@ -1,20 +1,12 @@
 #!/usr/bin/env bash
-# Set up everything and run the whole test suite.
+# Set up everything and run the whole test suite once (a failure fails the run).
 #
-# The ROS tests run real node processes on a 2-core machine; a few of them are
-# timing-sensitive under load. When tests fail, the failed ones (and only
-# those) are run once more, and this is said in the output: a test that fails
-# twice fails the run.
-set -uo pipefail
+# The ROS tests run real node processes; they wait on events (recorder
+# counts, /clock, block seq, status messages, process exits), not on wall
+# time (docs/reliability.md).
+set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh || exit 1
+scripts/setup.sh
 source scripts/env.sh
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 100 ))}
-python -m pytest -q test "$@"
-rc=$?
-if [ "$rc" -eq 1 ]; then
-  echo "== test.sh: some tests failed; running the failed tests once more (see the failures above) =="
-  python -m pytest -q --last-failed --last-failed-no-failures none test "$@"
-  rc=$?
-fi
-exit "$rc"
+exec python -m pytest -q test "$@"

@@ -66,8 +66,8 @@ def run_analyzer(duration_s, pace, base_ns=None, transit=in_order):
         pubs = {name: node.create_publisher(Float64MultiArray, topic, BLOCK_QOS) for name, topic in
                 (('enc', 'daq/encoders'), ('acc', 'daq/accel'), ('tq', 'daq/torque'), ('pred', '/pred/predicted'))}
         received, rms_topic, spectra = [], [], []
-        node.create_subscription(DiagnosticArray, 'analysis/metrics',
-                                 lambda m: received.append((time.monotonic(), m)), DEFAULT_QOS)
+        metrics_sub = node.create_subscription(DiagnosticArray, 'analysis/metrics',
+                                               lambda m: received.append((time.monotonic(), m)), DEFAULT_QOS)
         node.create_subscription(Float64, 'analysis/dte_rms_m', lambda m: rms_topic.append(m.data), DEFAULT_QOS)
         node.create_subscription(Float64MultiArray, 'analysis/accel_spectrum', spectra.append, DEFAULT_QOS)
         executor = SingleThreadedExecutor()
@@ -75,12 +75,10 @@ def run_analyzer(duration_s, pace, base_ns=None, transit=in_order):
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
         deadline = time.monotonic() + 20
-        while any(p.get_subscription_count() < 1 for p in pubs.values()) or \
-                node.count_publishers('/bench/analysis/metrics') < 1:
+        while any(p.get_subscription_count() < 1 for p in pubs.values()) or metrics_sub.get_publisher_count() < 1:
             assert time.monotonic() < deadline, 'analyzer did not come up: ' + (proc.stderr.read()
                                                                                 if proc.poll() is not None else '')
             time.sleep(0.05)
-        time.sleep(0.5)
         enc, acc, dte, th1, th2 = measured_signals(duration_s)
         torque = np.tile([5.0, 8.8, 600.0, 340.5], (N, 1))
         start = time.monotonic()
@@ -105,7 +103,13 @@ def run_analyzer(duration_s, pace, base_ns=None, transit=in_order):
                 t0, s = base_ns + j * N * (10**9 // FS), slice(j * N, (j + 1) * N)
                 pubs['pred'].publish(block_to_msg(t0, FS, j, ('pinion_angle[rad]', 'wheel_angle[rad]', 'dte[m]'),
                                                   np.column_stack([th1[s], th2[s], dte[s] + PRED_OFFSET])))
-        time.sleep(0.5 + 1.0 / pace)
+        # until the update of the last block is in (its newest sample), at most 30 s
+        last_ns = str(base_ns + (enc.shape[0] - 1) * (10**9 // FS))
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not any(
+                kv.key == 'newest_sample_ns' and kv.value == last_ns for _, m in list(received)
+                for kv in m.status[0].values):
+            time.sleep(0.05)
         executor.shutdown()
     finally:
         node.destroy_node()

@@ -208,7 +208,7 @@ def test_bad_setpoints_are_refused_and_the_watchdog_ramps_the_loaded_drive_down(
 
 def test_without_drive_commands_the_real_time_plant_coasts_against_the_brake_and_says_so(context, tmp_path):
     """Run by hand or by `ros2 launch` (which keeps the other nodes running), a dead drive leaves
-    the plant without commands: after 10 scans its output is off and gear_pair/status is ERROR."""
+    the plant without commands: after 50 scans (0.5 s) its output is off and gear_pair/status is ERROR."""
     collector = Collector(context)
     procs = Procs(str(tmp_path))
     try:
@@ -222,7 +222,7 @@ def test_without_drive_commands_the_real_time_plant_coasts_against_the_brake_and
         killed_seq = collector.last_seq('truth/plant')
         assert collector.spin_until(lambda: any(
             m.status[0].level == DiagnosticStatus.ERROR for m in collector.status['gear_pair/status']), 10.0)
-        assert collector.spin_until(lambda: collector.last_seq('truth/plant') > killed_seq + 100, 10.0)
+        assert collector.spin_until(lambda: collector.last_seq('truth/plant') > killed_seq + 150, 10.0)
     finally:
         exits = procs.stop(lambda name: signal.SIGTERM)
         collector.close()

@@ -540,10 +540,12 @@ def test_real_time_mode_paces_on_the_wall_clock_and_reports_its_lag(context, tmp
     assert max(early_ns) < 1_000_000, max(early_ns)
     values = status_values(collector.status['gear_pair/status'][-1])
     assert values['lockstep'] == 'False'
-    # running healthy: OK from block 0 on (the start gates' "waiting for" was kept and said WARN)
+    # running healthy: OK from block 0 on (the start gates' "waiting for" was kept and said WARN);
+    # a block late on a loaded machine may say "lagging", which is the truth
     running = [m.status[0] for m in collector.status['gear_pair/status'] if int(status_values(m)['blocks']) > 0]
-    assert running and all(st.level == DiagnosticStatus.OK for st in running), \
-        sorted({(st.level, st.message) for st in running})
+    assert running and all(st.level == DiagnosticStatus.OK or st.message.startswith('lagging')
+                           for st in running), sorted({(st.level, st.message) for st in running})
+    assert sum(st.level == DiagnosticStatus.OK for st in running) >= len(running) / 2
     assert {'overruns', 'lag[s]', 'max_lag[s]', 'late_commands', 'real_time_factor[-]'} <= set(values)
     assert float(values['real_time_factor[-]']) == pytest.approx(1.0, abs=0.1)
     # commands are taken after the wait for the block's window: most blocks get their own

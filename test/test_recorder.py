@@ -46,6 +46,26 @@ def publish(env, duration_s, wait_truth=False):
     return json.loads(out.stdout.strip().splitlines()[-1])['counts']
 
 
+def wait_counted(bag, published, timeout_s=60.0):
+    """Until the recorder's sidecar (rewritten at every flush) counts every published message."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        topics = (recording.read_sidecar(bag) or {}).get('topics') or {}
+        if all((topics.get(t) or {}).get('received', 0) >= n for t, n in published.items()):
+            return
+        assert time.monotonic() < deadline, (topics, published)
+        time.sleep(0.05)
+
+
+def wait_for_node(env, name, namespace='/bench', timeout_s=60.0):
+    """Until node ``namespace/name`` is in the ROS graph (seen from a probe in ``env``'s domain)."""
+    probe = ('import sys, time, rclpy\n'
+             'rclpy.init(); n = rclpy.create_node("probe"); t = time.monotonic() + %r\n'
+             'while (%r, %r) not in n.get_node_names_and_namespaces():\n'
+             '    assert time.monotonic() < t, "node not seen"; time.sleep(0.05)\n' % (timeout_s, name, namespace))
+    subprocess.run([sys.executable, '-c', probe], env=env, check=True, timeout=timeout_s + 30)
+
+
 def stop(proc, sig=signal.SIGINT):
     proc.send_signal(sig)
     out, _ = proc.communicate(timeout=20)
@@ -88,7 +108,7 @@ def test_counts_equal_published_over_10s_full_rate_with_truth_marked(env, tmp_pa
     bag = str(tmp_path / 'full')
     rec = start_recorder(env, bag, 'record_truth:=true')
     published = publish(env, 10.0, wait_truth=True)
-    time.sleep(1.0)
+    wait_counted(bag, published)
     rc, log = stop(rec)
     assert rc == 0, log
     assert set(published) == set(MEASURED) | {'/bench/truth/plant'}
@@ -212,7 +232,7 @@ def test_a_second_sigint_during_shutdown_still_closes_cleanly(env, tmp_path):
     publish(env, 2.0)
     node = subprocess.Popen([sys.executable, '-m', 'gear_bench.nodes.encoders', '--ros-args', '-r', '__ns:=/bench'],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(3.0)           # the node up and idle (the publisher's truth/plant is not a plant's)
+    wait_for_node(env, 'encoders')     # its signal handlers are set (idle: no plant publishes truth/plant)
     for delay in (0.15, 0.3):
         for proc in (rec, node):
             proc.send_signal(signal.SIGINT)

@@ -84,8 +84,8 @@ MAX_HELD_GAP_S = 1.0
 #: Predictor: blocks after a rejected or missing measured block during which the status is WARN.
 PROBLEM_WARN_BLOCKS = 100
 #: real time: blocks without a drive or brake command after which its controller is taken as gone
-#: (10 PLC scans = 0.1 s; a healthy bench is 0-2 scans late under load)
-COMMAND_TIMEOUT_BLOCKS = 10
+#: (50 PLC scans = 0.5 s: a healthy bench is 0-2 scans late, a process starved on a loaded machine longer)
+COMMAND_TIMEOUT_BLOCKS = 50
 #: the plant's input without that controller: drive output off (coasting), brake released
 _SAFE_COMMAND = {'drive': None, 'brake': 0.0}
 _SAFE_STATE = {'drive': 'drive output off, the pinion coasts', 'brake': 'brake released (no excitation)'}
