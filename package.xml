@@ -20,6 +20,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- pip only (requirements.txt, no rosdep keys): numba, rosbags, mcap, foxglove-sdk (foxglove_bridge),
+       websockets (browser driver), dask/distributed, pandas, pyarrow (gear-bench campaign) -->
 
   <test_depend>python3-pytest</test_depend>
 

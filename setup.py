@@ -9,7 +9,7 @@ PACKAGE = 'gear_bench'
 # One entry per ROS node executable (one node per file in gear_bench/nodes/).
 NODES = [
     'servo_drive', 'brake', 'gear_pair', 'encoders', 'torque_meters',
-    'accelerometer', 'analyzer', 'recorder',
+    'accelerometer', 'analyzer', 'recorder', 'dashboard', 'foxglove_bridge',
 ]
 
 
@@ -21,7 +21,7 @@ data_files = [
     ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
     ('share/' + PACKAGE, ['package.xml']),
     ('share/' + PACKAGE + '/launch', _files('launch/*.py')),
-    ('share/' + PACKAGE + '/config', _files('config/*.yaml')),
+    ('share/' + PACKAGE + '/config', _files('config/*.yaml') + _files('config/*.json')),
     ('share/' + PACKAGE + '/config/models', _files('config/models/*.yaml')),
     ('share/' + PACKAGE + '/config/scenarios', _files('config/scenarios/*.yaml')),
     # Wrapper scripts so that `ros2 run gear_bench <node>` finds the nodes in
@@ -35,8 +35,9 @@ setup(
     packages=find_packages(exclude=['test']),
     data_files=data_files,
     include_package_data=True,
-    package_data={'gear_model': ['data/*.yaml']},
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'numba', 'rosbags'],
+    package_data={'gear_model': ['data/*.yaml'], 'gear_bench': ['web/*.html', 'web/*.js', 'web/*.css',
+                                                                 'web/vendor/*']},
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'numba', 'rosbags', 'foxglove-sdk'],
     zip_safe=False,
     maintainer='gear_bench developers',
     maintainer_email='dev@gear-bench.invalid',

@@ -11,20 +11,42 @@ import os
 import yaml
 
 from gear_bench.bag_reader import BagError, load_measurement
+from gear_model import effects
 from gear_model.chain import resolve_chain
 from gear_model.compare import default_model_path
 from gear_model.model import GearPairModel
 from gear_model.parameters import ParameterError
 
-__all__ = ['InputError', 'load_model', 'load_inputs', 'check_output', 'add_window_argument', 'parse_window']
+__all__ = ['InputError', 'load_effects', 'load_model', 'load_inputs', 'check_output', 'add_window_argument',
+           'add_effects_dir_argument', 'parse_window']
 
 
 class InputError(ValueError):
     """A bag or model file the analysis cannot use; the message is the one line to print."""
 
 
-def load_model(model_path=None):
-    """``(GearPairModel, path)`` of a model file (default config/models/paper.yaml)."""
+def add_effects_dir_argument(parser):
+    """The ``--effects-dir DIR`` option (repeatable): effects from outside the catalogue."""
+    parser.add_argument('--effects-dir', metavar='DIR', action='append', default=[],
+                        help='load the effect files (*.py) in DIR besides the catalogue (repeatable; '
+                             'docs/effects.md)')
+
+
+def load_effects(directories):
+    """Register the effects of every ``--effects-dir``; their names (InputError naming file and line)."""
+    names = []
+    for directory in directories or ():
+        try:
+            names.extend(effects.load_dir(directory))
+        except ParameterError as exc:
+            raise InputError(str(exc)) from None
+    return tuple(names)
+
+
+def load_model(model_path=None, effects_dirs=()):
+    """``(GearPairModel, path)`` of a model file (default config/models/paper.yaml), after the
+    effects of ``effects_dirs`` are registered."""
+    load_effects(effects_dirs)
     path = model_path or default_model_path()
     try:
         return GearPairModel.from_yaml(path), path
@@ -56,13 +78,14 @@ def add_window_argument(parser):
                              '(a bag too long to read whole)')
 
 
-def load_inputs(bag_path, model_path=None, window=None):
+def load_inputs(bag_path, model_path=None, window=None, effects_dirs=()):
     """``(measurement, model, chain, model_path)`` for an analysis of ``bag_path``
-    (``window``: the ``--window`` text, or None for the whole bag).
+    (``window``: the ``--window`` text, or None for the whole bag; ``effects_dirs``: the
+    ``--effects-dir`` directories).
 
     The chain's source and any fallback are appended to ``measurement.warnings``.
     """
-    model, path = load_model(model_path)
+    model, path = load_model(model_path, effects_dirs)
     try:
         measurement = load_measurement(bag_path, window_s=parse_window(window))
     except (BagError, ParameterError) as exc:

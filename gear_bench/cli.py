@@ -16,6 +16,12 @@ COMMANDS = {
     'diagnose': ('diagnose', 'find the physical effect the model is missing'),
     'diagnose-benchmark': ('diagnose_benchmark', 'time a diagnosis of a 10 s bag'),
     'calibrate-benchmark': ('calibrate_benchmark', 'time a calibration of a 10 s two-load bag'),
+    'campaign': ('campaign', 'compare + diagnose many bags on dask.distributed; one table, trends'),
+    'campaign-benchmark': ('campaign_benchmark', 'wall time of a 40-bag campaign with 1 and 2 workers'),
+    'endurance': ('endurance', 'write the bags of a synthetic endurance test (a crack grows, the POM softens)'),
+    'dashboard': ('dashboard', 'live web dashboard of the bench (or of a bag replayed)'),
+    'effects': ('effects', 'list every effect (catalogue and user) with parameters and signatures'),
+    'new-effect': ('new_effect', 'write a template effect file and its test stub'),
 }
 
 

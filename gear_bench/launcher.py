@@ -6,8 +6,9 @@ its output in ``<log_dir>/<node>.log``. A small rclpy node in this process
 (:class:`Sequencer`) follows bench time (``/clock`` in lockstep, else wall
 time since the plant's block 0, from the ``drive/block`` labels), logs the scenario's operating points,
 optionally publishes them as topic setpoints, and ends the run after
-``duration_s`` of bench time. Stopping: SIGINT to every node, then SIGTERM and
-SIGKILL after timeouts; the recorder is stopped last so nothing is lost.
+``duration_s`` of bench time. Stopping: SIGINT to one node at a time, the
+last started first, then SIGTERM and SIGKILL after timeouts; the recorder is
+stopped last so nothing is lost.
 
 Example::
 
@@ -28,17 +29,17 @@ import yaml
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
 import gear_bench
+from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode
 from gear_bench import recording
 from gear_bench.nodes.analyzer import PLOT_METRICS
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
-from gear_model import blocks
+from gear_model import blocks, effects
 from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ServoDrive,
                                   ServoDriveParameters, load_scenario)
 from gear_model.parameters import ParameterError
@@ -66,6 +67,8 @@ MEASURED_TOPICS = {
     'accelerometer': ('daq/accel', 'imu'),
     'analyzer': ('analysis/dte', 'analysis/metrics', 'analysis/dte_spectrum', 'analysis/accel_spectrum')
     + tuple('analysis/' + m for m in PLOT_METRICS)}
+#: viewers `up` may start besides the suite (read-only unless allow_control; docs/dashboard.md)
+VIEWERS = ('dashboard', 'foxglove_bridge')
 PR_SET_PDEATHSIG = 1
 #: wall time [s] the launcher waits at the end of a run for the predictor to catch up
 PREDICTOR_DRAIN_TIMEOUT_S = 20.0
@@ -166,7 +169,7 @@ class Sequencer:
         self._plant_start_ns = None
         self._context = Context()
         rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node('sequencer', namespace=namespace, context=self._context,
+        self.node = BenchNode('sequencer', namespace=namespace, context=self._context,
                          parameter_overrides=[Parameter('use_sim_time', value=lockstep)])
         self._pubs = None
         if publish_setpoints:
@@ -275,7 +278,7 @@ class Bench:
 
     def __init__(self, scenario='paper', duration_s=None, record=None, speed_up=None, with_truth=False,
                  namespace='/bench', nodes=None, overrides=None, setpoints='program', storage='mcap',
-                 log_dir=None, stop_timeout_s=10.0, predictor=None):
+                 log_dir=None, stop_timeout_s=10.0, predictor=None, effects_dirs=(), viewers=None):
         if not namespace.startswith('/'):
             raise BenchError('namespace %r: must start with / (e.g. /bench)' % namespace)
         if setpoints not in ('program', 'topic'):
@@ -289,6 +292,16 @@ class Bench:
             raise BenchError('node %r is not in the suite %s' % (unknown[0], ', '.join(SUITE)))
         self.config_dir = config_dir()
         self.params_file = os.path.join(self.config_dir, 'bench.yaml')
+        unknown = sorted(set(viewers or {}) - set(VIEWERS))
+        if unknown:
+            raise BenchError('viewer %r: one of %s' % (unknown[0], ', '.join(VIEWERS)))
+        self.viewers = {name: dict(params) for name, params in (viewers or {}).items()}
+        self.effects_dirs = tuple(os.path.abspath(d) for d in effects_dirs)
+        for directory in self.effects_dirs:      # here too: the program check builds the plant
+            try:
+                effects.load_dir(directory)
+            except ParameterError as exc:
+                raise BenchError('--effects-dir: %s' % exc) from None
         self.scenario_path = scenario_path(scenario)
         self.scenario = load_scenario(self.scenario_path)
         self.duration_s = self.scenario.total_duration_s if duration_s is None else duration_s
@@ -342,8 +355,14 @@ class Bench:
             p.update(bag_path=self.record, record_truth=self.with_truth, storage=self.storage)
         if node == 'predictor':
             p.update(mode='predictor', model=self.predictor, measured_namespace=self.namespace)
+        if node in ('gear_pair', 'predictor') and self.effects_dirs:
+            p['effects_dirs'] = os.pathsep.join(self.effects_dirs)
         if node == 'analyzer' and self.predictor:
             p['predictor_namespace'] = self.predictor_namespace
+        if node in self.viewers:
+            p.update(self.viewers[node])
+            if node == 'dashboard' and self.predictor:
+                p['predictor_namespace'] = self.predictor_namespace
         p.update(self.overrides.get(node, {}))
         return p
 
@@ -401,7 +420,7 @@ class Bench:
             if self.record:
                 self._spawn('recorder')
                 self._wait_until(lambda: recording.read_sidecar(self.record) is not None, 'recorder started')
-            for node in self.nodes + (['predictor'] if self.predictor else []):
+            for node in self.nodes + (['predictor'] if self.predictor else []) + list(self.viewers):
                 if node != 'gear_pair':
                     self._spawn(node)
             if self.record:   # the sequencer's setpoint topics are measured topics too
@@ -555,21 +574,39 @@ class Bench:
             time.sleep(0.1)
 
     def _stop_procs(self, names):
-        """SIGINT, then SIGTERM, then SIGKILL after timeouts; return {name: code}."""
-        live = [n for n in names if self.processes[n].poll() is None]
-        for sig, timeout in ((signal.SIGINT, self.stop_timeout_s), (signal.SIGTERM, 5.0),
-                             (signal.SIGKILL, 5.0)):
+        """Stop ``names`` one at a time, the last started first; return {name: code}.
+
+        Each gets SIGINT and up to ``stop_timeout_s`` to exit before the next is
+        signalled, so no two nodes tear their DDS entities down at once (Fast
+        DDS was seen to block for good in a teardown concurrent with its peers';
+        docs/reliability.md). Any still running then gets SIGTERM, then SIGUSR1
+        (its stacks into its log) and SIGKILL.
+        """
+        live = []
+        for n in reversed(names):
+            proc = self.processes[n]
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(self.stop_timeout_s)
+                except subprocess.TimeoutExpired:
+                    live.append(n)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            if not live:
+                break
+            if sig == signal.SIGKILL:      # a node that ignores both: its stacks into its log first
+                for n in live:
+                    self.processes[n].send_signal(signal.SIGUSR1)
+                time.sleep(0.5)
             for n in live:
                 self.processes[n].send_signal(sig)
-            deadline = time.monotonic() + timeout
+            deadline = time.monotonic() + 5.0
             for n in live:
                 try:
                     self.processes[n].wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
             live = [n for n in live if self.processes[n].poll() is None]
-            if not live:
-                break
         return {n: self.processes[n].poll() for n in names}
 
     def stop(self):
@@ -585,13 +622,24 @@ class Bench:
         return codes
 
     def failures(self):
-        """Human-readable list of nodes that did not stop cleanly (exit code != 0)."""
+        """Human-readable list of nodes that did not stop cleanly (exit code != 0).
+
+        A node ended by its teardown deadline (``-TEARDOWN_DEADLINE_SIGNAL``,
+        after it had flushed everything) is not a failure: see
+        :meth:`teardown_deadlines`.
+        """
         out = []
         for n, c in (self.returncodes or {}).items():
-            if c != 0:
+            if c != 0 and c != -TEARDOWN_DEADLINE_SIGNAL:
                 hint = ' (killed: run `gear-bench bag-recover %s`)' % self.record if n == 'recorder' and c < 0 else ''
                 out.append('%s exited with code %s%s; log %s' % (n, c, hint, os.path.join(self.log_dir, n + '.log')))
         return out
+
+    def teardown_deadlines(self):
+        """Warnings for the nodes whose rclpy teardown passed its deadline (stacks in their logs)."""
+        return ['%s: its rclpy teardown (Fast DDS) did not return within %d s after everything was flushed, '
+                'so it was ended (SIGALRM); stacks in %s' % (n, TEARDOWN_DEADLINE_S, os.path.join(self.log_dir, n + '.log'))
+                for n, c in (self.returncodes or {}).items() if c == -TEARDOWN_DEADLINE_SIGNAL]
 
     def recording_problems(self):
         """Blocks the recorder missed (seq gaps, or a measured topic not recorded from its first block)."""

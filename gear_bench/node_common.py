@@ -7,7 +7,7 @@ Usage in a node file (ros2/demos style)::
         ParamSpec('mode', 'plant', 'plant or predictor', choices=('plant', 'predictor')),
     )
 
-    class ServoDrive(Node):
+    class ServoDrive(BenchNode):
         def __init__(self):
             super().__init__('servo_drive')
             self.params = declare_parameters(self, PARAMETERS)   # SimpleNamespace
@@ -23,6 +23,7 @@ that into a one-line error on stderr and exit code 2, and turns SIGINT/SIGTERM
 into a clean shutdown with exit code 0 (no traceback), a second signal during the
 shutdown included.
 """
+import faulthandler
 import math
 import os
 import signal
@@ -37,6 +38,7 @@ import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -47,9 +49,9 @@ from std_msgs.msg import Float64MultiArray, String
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
 
-__all__ = ['ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node', 'ignore_stop_signals',
+__all__ = ['BenchNode', 'ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node', 'ignore_stop_signals',
            'resolve_config_path', 'time_msg', 'diagnostic_array', 'OK', 'WARN', 'ERROR',
-           'EXIT_PARAMETER_ERROR', 'TYPED_QOS', 'BENCH_NODES', 'build_physics', 'SensorNode', 'last_sample_ns']
+           'EXIT_PARAMETER_ERROR', 'TEARDOWN_DEADLINE_SIGNAL', 'TYPED_QOS', 'BENCH_NODES', 'build_physics', 'SensorNode', 'last_sample_ns']
 
 #: 50 Hz typed topics: reliable like DEFAULT_QOS but a history of 100 (2 s at 50 Hz), so a
 #: lockstep run at full speed-up does not overwrite messages a recorder has not taken yet.
@@ -315,14 +317,36 @@ def diagnostic_array(t_ns, name, hardware_id, level, message, values):
     return msg
 
 
+class BenchNode(Node):
+    """rclpy ``Node`` whose publishers and subscriptions carry no middleware event handlers.
+
+    rclpy gives each publisher and subscription two QoS event handlers by
+    default (incompatible QoS, incompatible type) that only log a warning.
+    Destroying them under the EventsExecutor was seen to block a node's
+    teardown for good (docs/reliability.md), so bench nodes create none: an
+    explicit ``event_callbacks`` is still honoured. What is given up: the
+    warning when a foreign endpoint offers an incompatible QoS (``ros2 topic
+    info --verbose`` shows the QoS of every endpoint).
+    """
+
+    def create_publisher(self, *args, **kwargs):
+        kwargs.setdefault('event_callbacks', PublisherEventCallbacks(use_default_callbacks=False))
+        return super().create_publisher(*args, **kwargs)
+
+    def create_subscription(self, *args, **kwargs):
+        kwargs.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
+        return super().create_subscription(*args, **kwargs)
+
+
 def run_node(node_class, args=None):
-    """Run ``node_class()`` until SIGINT/SIGTERM; return the process exit code.
+    """Run ``node_class()`` until SIGINT/SIGTERM, then end the process with its exit code.
 
     Signals only set a flag: the executor loop (``spin_once`` with a 0.1 s
     timeout) finishes the callback in progress and stops, so no callback is
     cut off by a shut-down context (no traceback on Ctrl-C).
 
-    The executor is rclpy's EventsExecutor (C++): about a third of the
+    SIGUSR1 prints the stack of every thread to stderr (faulthandler), for a
+    node that does not stop. The executor is rclpy's EventsExecutor (C++): about a third of the
     SingleThreadedExecutor's CPU per received message (measured 97-116 us
     against 361 us for a 48 kB block at 1 kHz on this machine). The node may
     define ``start()`` (called once spinning is set up, e.g. to start a worker
@@ -330,22 +354,25 @@ def run_node(node_class, args=None):
     destroyed) and ``exit_code`` (returned; a failed worker sets it and sends
     SIGTERM to its own process).
 
+    The process ends here (``os._exit``, after the rclpy teardown and a flush
+    of stdout/stderr): Python's finalization would destroy what is left of
+    rclpy's pybind11 objects in no set order. Exit code 0 after a clean
+    shutdown, ``EXIT_PARAMETER_ERROR`` when the node refused its parameters
+    (message on stderr), the node's ``exit_code`` when its worker failed,
+    ``-TEARDOWN_DEADLINE_SIGNAL`` when the rclpy teardown passed its deadline.
+
     Parameters
     ----------
     node_class : callable
         Builds the node.
     args : list of str, optional
         Command line (default ``sys.argv``).
-
-    Returns
-    -------
-    int
-        0 after a clean shutdown, ``EXIT_PARAMETER_ERROR`` when the node
-        refused its parameters (message on stderr).
     """
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    # `kill -USR1 <pid>`: every thread's Python stack on stderr, even with the main thread in C++ (a hang)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
@@ -362,15 +389,47 @@ def run_node(node_class, args=None):
         print(f'[ERROR] {exc}', file=sys.stderr, flush=True)
         code = EXIT_PARAMETER_ERROR
     finally:
-        if node is not None:
-            if hasattr(node, 'close'):
-                node.close()
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+        if node is not None and hasattr(node, 'close'):
+            node.close()
         ignore_stop_signals()
-    return code
+        _teardown(executor, node)
+    # skip Python's finalization: rclpy's handles are gone, nothing is left to flush (close() did)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+#: Longest wait [s] for the rclpy teardown (destroy the node, shut the executor and the context
+#: down): past it every thread's stack goes to stderr, and one second later the kernel ends the
+#: process with TEARDOWN_DEADLINE_SIGNAL.
+TEARDOWN_DEADLINE_S = 5
+
+#: How a process whose rclpy teardown passed its deadline ends (exit status -14): SIGALRM, whose
+#: default action needs no GIL (the blocked call holds it) and which nothing else sends a node.
+TEARDOWN_DEADLINE_SIGNAL = signal.SIGALRM
+
+
+def _teardown(executor, node):
+    """Destroy the node, the executor and the context, with a deadline that needs no GIL.
+
+    Fast DDS was seen to block for good while deleting a DataWriter or a QoS
+    event of a node stopping with its peers (docs/reliability.md); the call
+    holds the GIL, so no Python code runs until it returns. faulthandler's
+    watchdog thread (C) prints the stacks at the deadline, ``alarm`` has the
+    kernel end the process a second later. Everything the node held was
+    flushed by ``close()`` before.
+    """
+    faulthandler.dump_traceback_later(TEARDOWN_DEADLINE_S)
+    signal.signal(TEARDOWN_DEADLINE_SIGNAL, signal.SIG_DFL)
+    signal.alarm(TEARDOWN_DEADLINE_S + 1)
+    if node is not None:
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown()
+    rclpy.get_default_context().destroy()
+    signal.alarm(0)
+    faulthandler.cancel_dump_traceback_later()
 
 
 def ignore_stop_signals():
@@ -407,7 +466,7 @@ def load_program(node, scenario):
     return ProgramCursor(build_physics(node, load_scenario, path))
 
 
-class SensorNode(Node):
+class SensorNode(BenchNode):
     """Base of the DAQ sensor nodes: plant block in, measured block (same t0_ns, seq) out.
 
     Subclasses give ``model_factory(sample_rate_hz)`` (a gear_model.sensors

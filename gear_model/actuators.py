@@ -577,11 +577,11 @@ def load_scenario(path):
     plant = root.get('plant')
     if not isinstance(plant, dict) or 'model' not in plant:
         raise ParameterError('scenario.plant', plant, 'a mapping with "model" (model YAML path '
-                             'relative to the scenario file) and optional hidden_effects, overrides')
-    unknown = sorted(set(plant) - {'model', 'hidden_effects', 'overrides'})
+                             'relative to the scenario file) and optional hidden_effects, overrides, effect_files')
+    unknown = sorted(set(plant) - {'model', 'hidden_effects', 'overrides', 'effect_files'})
     if unknown:
         raise ParameterError('scenario.plant.' + unknown[0], plant[unknown[0]],
-                             'unknown key; valid: model, hidden_effects, overrides')
+                             'unknown key; valid: model, hidden_effects, overrides, effect_files')
     model_path = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(path)), str(plant['model'])))
     if not os.path.isfile(model_path):
         raise ParameterError('scenario.plant.model', plant['model'],
@@ -596,6 +596,16 @@ def load_scenario(path):
     overrides = dict(model_tree.get('overrides') or {})
     overrides.update(plant.get('overrides') or {})
     plant_tree = dict(model_tree, effects=effects, overrides=overrides)
+    extra_files = plant.get('effect_files') or []
+    if not isinstance(extra_files, list) or not all(isinstance(f, str) for f in extra_files):
+        raise ParameterError('scenario.plant.effect_files', extra_files,
+                             'a list of effect files (*.py) relative to the scenario file')
+    if extra_files:      # effects from outside the catalogue hidden in the plant (absolute: the model's dir differs)
+        scenario_dir = os.path.dirname(os.path.abspath(path))
+        model_files = model_tree.get('effect_files') or []
+        model_files = [model_files] if isinstance(model_files, str) else list(model_files)
+        plant_tree['effect_files'] = [os.path.join(os.path.dirname(model_path), f) for f in model_files] + [
+            os.path.normpath(os.path.join(scenario_dir, f)) for f in extra_files]
 
     ops_raw = root.get('operating_points')
     if not isinstance(ops_raw, list) or not ops_raw:

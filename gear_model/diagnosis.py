@@ -35,8 +35,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gear_model import analysis
-from gear_model import effects
+from gear_model import effects, residual_map
 from gear_model.calibration import NUISANCE, PARAMETERS, apply_values, free_parameters, settings_of
 from gear_model.fitting import CachedResidual, FreeParameter, refine, sweep
 from gear_model.geometry import GearGeometry
@@ -259,7 +258,7 @@ def _split_by_effect(values):
     own, others = {}, {}
     for key, value in values.items():
         effect, dot, param = key.partition('.')
-        if dot and effect in effects.REGISTRY:
+        if dot and effect in effects.registered():
             others.setdefault(effect, {})[param] = value
         else:
             own[key] = value
@@ -271,7 +270,7 @@ def effect_hypotheses(model):
     geometry = GearGeometry.from_parameters(model.params)
     refit = _refit_parameters(model, geometry)
     hypotheses = []
-    for name, cls in effects.REGISTRY.items():
+    for name, cls in effects.registered().items():
         if name in model.effect_names:
             continue
         free = _free_parameters(cls, geometry)
@@ -471,6 +470,8 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     candidates = [replace(c, evidence=_evidence(c, hypotheses, comparison, null_eval)) for c in candidates]
     families = family_chi2(null_eval, comparison)
     verdict = _verdict(candidates, families, settings)
+    if verdict['kind'] == 'unexplained':
+        verdict = _pointers(verdict, residual_map.locate(null_eval, comparison, families), candidates)
     conditions = tuple(_condition_row(comparison, base_eval, null_eval, i) for i in range(n_cond))
     words = _words(comparison, null_eval, families, verdict, measurement)
     return Diagnosis(conditions=conditions, candidates=tuple(candidates), verdict=verdict,
@@ -505,16 +506,6 @@ def _explained(chi2_before, chi2_after, dof):
     return float(min(max((chi2_before - chi2_after) / excess, -10.0), 1.0))
 
 
-def _wheel_residual_tsa(evaluation, comparison, index):
-    """The DTE residual of condition ``index`` vs wheel angle (non-mesh wheel orders) [m]."""
-    g = comparison.geometry
-    orders = comparison.targets['full'][index].measured.orders['wheel']
-    n = g.z2 * 64
-    c = np.zeros(n // 2 + 1, dtype=complex)
-    c[orders] = evaluation.residual[index]['dte', 'wheel']
-    return np.fft.irfft(c, n=n) * n / 2.0
-
-
 def _suspect_wheel_teeth(evaluation, comparison, n_teeth=2):
     """Wheel teeth to try for a local defect: where the DTE residual deviates most.
 
@@ -523,9 +514,7 @@ def _suspect_wheel_teeth(evaluation, comparison, n_teeth=2):
     the ``n_teeth`` largest windows.
     """
     z2 = comparison.geometry.z2
-    energy = sum(analysis.split_by_tooth(_wheel_residual_tsa(evaluation, comparison, i), z2) ** 2
-                 for i in range(len(comparison.spans['full'])))
-    top = np.argsort(energy)[::-1][:n_teeth]
+    top = np.argsort(residual_map.wheel_tooth_energy(evaluation, comparison))[::-1][:n_teeth]
     return tuple(sorted({int(j) % z2 for t in top for j in (t, t - 1)}))
 
 
@@ -561,6 +550,31 @@ def _verdict(candidates, families, settings):
             'text': 'the residual is above its floor at %s, but no catalogue effect or recalibration explains '
                     'it with delta BIC >= %.0f' % (', '.join('%s (z %.1f)' % (f['family'], f['z_score'])
                                                              for f in above[:4]), EVIDENCE_THRESHOLD)}
+
+
+def _jsonable(value):
+    """numpy scalars -> Python numbers, recursively through dicts and lists."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _pointers(verdict, location, candidates):
+    """The ``unexplained`` verdict with where the residual lies and what leaves such a trace."""
+    tried = {c.name: 'tried: delta BIC %.0f, %.0f %% explained' % (c.delta_bic, 100 * c.explained_fraction)
+             for c in candidates if c.kind == 'effect'}
+    pointers = residual_map.hints(location, effects.registered(), tried)
+    where = residual_map.describe(location)
+    text = verdict['text']
+    if where:
+        text += '. Where: ' + '; '.join(where)
+    if pointers:
+        text += '. What leaves such a trace: ' + '; '.join(pointers)
+    return dict(verdict, text=text, where=_jsonable(location), hints=pointers)
 
 
 def _condition_row(comparison, base_eval, null_eval, i):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import traceback
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,7 +29,7 @@ from gear_model.sensors import node_parameters
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError, default_config_path, load_parameters
 
-__all__ = ['PlantSpec', 'TransmissionErrorTerm', 'GearPairModel', 'PAIR_TABLE_POINTS']
+__all__ = ['PlantSpec', 'TransmissionErrorTerm', 'EffectSurface', 'GearPairModel', 'PAIR_TABLE_POINTS']
 
 #: Points of the uniform grid a non-uniform pair-stiffness table is resampled to (O(1) lookup).
 PAIR_TABLE_POINTS = 4096
@@ -230,6 +231,115 @@ class PlantSpec:
         return self
 
 
+def _array_check(shape_of):
+    def check(spec, value):
+        arr = np.array(value, dtype=float)
+        shape = getattr(spec, shape_of).shape
+        if arr.shape != shape:
+            return 'an array of shape %s (as the spec\'s), got shape %s' % (shape, arr.shape)
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
+            return 'finite values >= 0'
+        return arr
+    return check
+
+
+def _number_check(low, high, unit):
+    def check(spec, value):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+            return 'a number in [%g, %g] %s' % (low, high, unit)
+        value = float(value)
+        if not (math.isfinite(value) and low <= value <= high):
+            return 'a finite number in [%g, %g] %s' % (low, high, unit)
+        return value
+    return check
+
+
+def _bool_check(spec, value):
+    return bool(value) if isinstance(value, (bool, np.bool_)) else 'True or False'
+
+
+class EffectSurface:
+    """What an effect's ``apply(spec)`` may read and change of the PlantSpec being built.
+
+    Every effect, catalogue or user, gets this view instead of the PlantSpec
+    (docs/effects.md, "What apply(spec) may change"). It reads ``READABLE``,
+    assigns ``WRITABLE`` (each assignment validated: shape, finite, range, so a
+    bad value is an error naming the effect and the field, never a fault in
+    the kernel) and calls ``METHODS``. Arrays read through it are read-only
+    views: assign a modified copy. Anything else is an AttributeError naming
+    what is allowed; such a need is a change to the kernel.
+    """
+
+    READABLE = ('params', 'geometry', 'mesh', 'input_torque_nm', 'pinion_speed_rpm', 'pair_angle_rad',
+                'engagement_rad', 'start_offset_rad', 'mean_stiffness_n_m', 'transmission_error',
+                'pinion_inertia_kg_m2', 'wheel_inertia_kg_m2', 'equivalent_mass_kg', 'mesh_damping_n_s_m',
+                'half_backlash_m', 'effects')
+    WRITABLE = {
+        'pair_stiffness_n_m': _array_check('pair_angle_rad'),
+        'pinion_tooth_factor': _array_check('pinion_tooth_factor'),
+        'wheel_tooth_factor': _array_check('wheel_tooth_factor'),
+        'damping_ratio': _number_check(0.0, 2.0, '-'),
+        'design_backlash_m': _number_check(0.0, 1e-2, 'm'),
+        'thermal_backlash_m': _number_check(-1e-2, 1e-2, 'm'),
+        'backlash_enabled': _bool_check,
+        'friction_coefficient': _number_check(0.0, 1.0, '-'),
+        'motor_inertia_kg_m2': _number_check(0.0, 10.0, 'kg m^2'),
+        'shaft_stiffness_n_m_per_rad': _number_check(0.0, 1e9, 'N m/rad'),
+        'shaft_damping_n_m_s_per_rad': _number_check(0.0, 1e6, 'N m s/rad'),
+    }
+    METHODS = ('add_transmission_error', 'mesh_stiffness', 'transmission_error_m', 'contact_shift_m',
+               'contact_position_m')
+
+    def __init__(self, spec, effect_name):
+        object.__setattr__(self, '_spec', spec)
+        object.__setattr__(self, '_effect', effect_name)
+
+    def __getattr__(self, key):
+        spec = object.__getattribute__(self, '_spec')
+        if key in self.READABLE or key in self.WRITABLE:
+            value = getattr(spec, key)
+            if isinstance(value, np.ndarray):
+                value = value.view()
+                value.setflags(write=False)
+            elif isinstance(value, list):
+                value = tuple(value)
+            return value
+        if key == 'add_transmission_error':
+            return self._add_transmission_error
+        if key in self.METHODS:
+            return getattr(spec, key)
+        raise AttributeError('effect %s: spec.%s is not part of the effect surface; apply() may read %s, assign %s '
+                             'and call %s (docs/effects.md; anything else needs a change to the kernel)' % (
+                                 self._effect, key, ', '.join(self.READABLE), ', '.join(self.WRITABLE),
+                                 ', '.join(self.METHODS)))
+
+    def __setattr__(self, key, value):
+        check = self.WRITABLE.get(key)
+        if check is None:
+            raise AttributeError('effect %s: spec.%s cannot be assigned; apply() may assign %s (docs/effects.md)'
+                                 % (self._effect, key, ', '.join(self.WRITABLE)))
+        checked = check(self._spec, value)
+        if isinstance(checked, str):
+            raise ParameterError('effect %s: spec.%s' % (self._effect, key), value, checked)
+        setattr(self._spec, key, checked)
+
+    def _add_transmission_error(self, angle, multiplier, amplitude_drive_m, phase_drive_rad,
+                                amplitude_back_m=None, phase_back_rad=None, shifts_contact=False):
+        """PlantSpec.add_transmission_error with finite values checked and the effect as its source."""
+        values = {'multiplier': multiplier, 'amplitude_drive_m': amplitude_drive_m,
+                  'phase_drive_rad': phase_drive_rad, 'amplitude_back_m': amplitude_back_m,
+                  'phase_back_rad': phase_back_rad}
+        for key, value in values.items():
+            if value is None and key.endswith('back_m') or value is None and key.endswith('back_rad'):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(value) or (key == 'multiplier' and value < 0):
+                raise ParameterError('effect %s: add_transmission_error(%s)' % (self._effect, key), value,
+                                     'a finite number%s' % (' >= 0 (shaft order)' if key == 'multiplier' else ''))
+        self._spec.add_transmission_error(angle, multiplier, amplitude_drive_m, phase_drive_rad, amplitude_back_m,
+                                          phase_back_rad, source=self._effect, shifts_contact=shifts_contact)
+
+
 def _resolve_effects(effects):
     """Validate ``{name: {param: value}}`` into a tuple of Effect instances (registry order)."""
     if effects is None:
@@ -254,7 +364,7 @@ def _resolve_effects(effects):
             if req not in names:
                 raise ParameterError('effects.' + eff.name, eff.params,
                                      'needs the effect {!r} as well (add it)'.format(req))
-    order = list(effects_registry.REGISTRY)
+    order = list(effects_registry.registered())
     return tuple(sorted(built, key=lambda e: order.index(e.name)))
 
 
@@ -279,11 +389,13 @@ class GearPairModel:
     """
 
     def __init__(self, params=None, effects=None, gear_pair_path=None, overrides=None, sensors=None,
-                 calibration=None):
+                 calibration=None, effect_files=()):
         if params is None:
             gear_pair_path = gear_pair_path or default_config_path()
             params = load_parameters(gear_pair_path)
         self._params = params
+        for path in effect_files:
+            effects_registry.load_file(path)
         self._effects = _resolve_effects(effects)
         self._gear_pair_path = gear_pair_path
         self._overrides = dict(overrides or {})
@@ -292,20 +404,24 @@ class GearPairModel:
             sensors = {node: dict(values or {}) for node, values in sensors.items()}
         self.sensors = sensors
         self.calibration = None if calibration is None else dict(calibration)
+        self.effect_files = tuple(os.path.abspath(f) for f in effect_files)
         self._spec_cache = {}
 
     def _derived(self, params, effects, overrides):
         """A new model with other physics, the same chain and calibration record (already validated)."""
-        model = GearPairModel(params, effects, self._gear_pair_path, overrides)
+        model = GearPairModel(params, effects, self._gear_pair_path, overrides, effect_files=self.effect_files)
         model.sensors, model.calibration = self.sensors, self.calibration
         return model
 
     # ---- construction --------------------------------------------------------
     @classmethod
     def from_yaml(cls, path):
-        """Load a model file (``gear_pair``, ``overrides``, ``effects``, ``sensors``, ``calibration``).
+        """Load a model file (``gear_pair``, ``overrides``, ``effect_files``, ``effects``, ``sensors``,
+        ``calibration``).
 
         ``gear_pair`` is relative to the model file; omitted -> config/gear_pair.yaml.
+        ``effect_files`` lists Python files of effects from outside the catalogue, relative to
+        the model file (docs/effects.md); they are loaded before ``effects`` is read.
         ``sensors`` is a mapping or the path of a ROS params file (e.g. ``../bench.yaml``)
         whose ``encoders``, ``torque_meters`` and ``accelerometer`` sections are read.
         """
@@ -318,7 +434,7 @@ class GearPairModel:
         """Build from the dict layout of a model YAML file (see from_yaml)."""
         if not isinstance(tree, dict):
             raise ParameterError('<model file>', tree, 'a mapping with keys gear_pair, overrides, effects')
-        valid = ('gear_pair', 'overrides', 'effects', 'sensors', 'calibration', 'description')
+        valid = ('gear_pair', 'overrides', 'effect_files', 'effects', 'sensors', 'calibration', 'description')
         unknown = sorted(set(tree) - set(valid))
         if unknown:
             raise ParameterError(unknown[0], tree[unknown[0]], 'unknown model key; valid: ' + ', '.join(valid))
@@ -335,7 +451,8 @@ class GearPairModel:
         if calibration is not None and not isinstance(calibration, dict):
             raise ParameterError('calibration', calibration, 'a mapping (as gear-bench calibrate writes it)')
         return cls(params, tree.get('effects') or {}, gear_pair_path=path, overrides=overrides,
-                   sensors=_sensors(tree.get('sensors'), base_dir), calibration=calibration)
+                   sensors=_sensors(tree.get('sensors'), base_dir), calibration=calibration,
+                   effect_files=_effect_files(tree.get('effect_files'), base_dir))
 
     def with_effect(self, name, **params):
         """A new model with effect ``name`` added (or replaced) with ``params``."""
@@ -360,7 +477,7 @@ class GearPairModel:
     def with_sensors(self, sensors, calibration=None):
         """The same physics with another measurement chain (and calibration record)."""
         return GearPairModel(self._params, {e.name: e for e in self._effects}, self._gear_pair_path,
-                             self._overrides, sensors, calibration)
+                             self._overrides, sensors, calibration, self.effect_files)
 
     # ---- introspection -------------------------------------------------------
     @property
@@ -396,8 +513,15 @@ class GearPairModel:
         if base_dir is not None:
             path = os.path.relpath(path, base_dir)
         tree = {'gear_pair': path,
-                'overrides': {str(k): _plain(v) for k, v in self._overrides.items()},
-                'effects': {e.name: e.params for e in self._effects}}
+                'overrides': {str(k): _plain(v) for k, v in self._overrides.items()}}
+        files = list(self.effect_files)
+        for eff in self._effects:
+            source = effects_registry.source_file(eff.name)
+            if source is not None and source not in files:
+                files.append(source)
+        if files:
+            tree['effect_files'] = [f if base_dir is None else os.path.relpath(f, base_dir) for f in files]
+        tree['effects'] = {e.name: e.params for e in self._effects}
         if self.sensors is not None:
             tree['sensors'] = _plain(self.sensors)
         if self.calibration is not None:
@@ -471,9 +595,27 @@ class GearPairModel:
             mean_stiffness_n_m=float(mesh.mean_stiffness_n_m),
             damping_ratio=self._params.damping_ratio)
         for eff in self._effects:
-            eff.apply(spec)
+            _apply(eff, spec)
         spec.effects = self.effect_names
         return spec.freeze()
+
+
+def _apply(effect, spec):
+    """``effect.apply`` on the spec's EffectSurface; a failure of an effect from outside the
+    catalogue is an EffectError at the line of its file where it failed."""
+    try:
+        effect.apply(EffectSurface(spec, effect.name))
+    except ParameterError:
+        raise
+    except Exception as exc:    # foreign code: named, never a traceback from inside the model
+        source = effects_registry.source_file(effect.name)
+        if source is None:
+            raise
+        frames = [f for f in traceback.extract_tb(exc.__traceback__) if os.path.abspath(f.filename) == source]
+        where = '%s:%d' % (source, frames[-1].lineno) if frames else source
+        hint = ' (arrays read from spec are read-only: assign a modified copy)' if 'read-only' in str(exc) else ''
+        raise effects_registry.EffectError(where, effect.name, 'apply(spec) failed: %s: %s%s' % (
+            type(exc).__name__, exc, hint)) from None
 
 
 def _plain(value):
@@ -485,6 +627,24 @@ def _plain(value):
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
     return value
+
+
+def _effect_files(value, base_dir):
+    """A model file's ``effect_files``: paths relative to it -> absolute paths of existing files."""
+    if value is None:
+        return ()
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ParameterError('effect_files', value, 'a list of Python files of effects, relative to the model file')
+    paths = []
+    for i, item in enumerate(value):
+        path = os.path.normpath(os.path.join(base_dir, item))
+        if not os.path.isfile(path):
+            raise ParameterError('effect_files[%d]' % i, item, 'the path of an existing effect file relative to the '
+                                 'model file (no file at %s)' % path)
+        paths.append(path)
+    return tuple(paths)
 
 
 def _sensors(value, base_dir):

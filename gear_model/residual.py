@@ -52,6 +52,7 @@ from gear_model.signature import (BLOCKS, integration_floor, measured_signature,
 
 __all__ = ['ConditionTarget', 'Evaluation', 'Residual', 'Comparison', 'loss_torque_sd_nm', 'PHASE_GRID_POINTS',
            'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM', 'FAMILY_Z_LIMIT', 'FAMILY_RATIO_LIMIT',
+           'order_terms', 'family_row',
            'order_family', 'family_chi2']
 
 #: Points of the mesh-phase grid over one pinion tooth pitch (before the scalar search).
@@ -455,9 +456,8 @@ def order_family(order, z):
     return int(abs(order - round(order / z) * z))
 
 
-def family_chi2(evaluation, comparison, span='full'):
-    """Chi-square of the residual per order family, over all conditions, each order judged by the
-    sensor that sees it best.
+def order_terms(evaluation, comparison, span='full'):
+    """The residual of every condition, shaft and order, each judged by the sensor that sees it best.
 
     At one order the DTE and the acceleration measure one motion (the
     acceleration is ``-omega^2`` the DTE, through the path ``a H``); each order
@@ -469,6 +469,38 @@ def family_chi2(evaluation, comparison, span='full'):
     Returns
     -------
     list of dict
+        One per (condition, shaft): ``index``, ``shaft``, ``orders`` (shaft orders),
+        ``chi2`` {'dte', 'accel', 'best'} per order (2 degrees of freedom each),
+        ``best_is_accel`` (bool per order), ``power_dte_m2`` (|residual|^2 referred to
+        the DTE, by the best sensor) and ``noise_dte_m2`` (its expectation for noise alone).
+    """
+    rows = []
+    residual = comparison.residuals[span]
+    for i, t in enumerate(residual.targets):
+        for shaft in ('pinion', 'wheel'):
+            orders = np.asarray(t.measured.orders[shaft])
+            omega = 2.0 * math.pi * t.measured.frequencies_hz(shaft)
+            path = np.abs(residual.path(comparison.chain, i, 'accel', shaft)) * max(evaluation.accel_gain_scale,
+                                                                                  1e-12)
+            chi = {s: np.abs(evaluation.residual[i][s, shaft]) ** 2 * residual.weights[i][s, shaft]
+                   for s in ('dte', 'accel')}
+            dte_var = 2.0 / residual.weights[i]['dte', shaft]
+            accel_var = 2.0 / residual.weights[i]['accel', shaft] / (path * omega ** 2) ** 2
+            best_is_accel = accel_var < dte_var
+            chi['best'] = np.where(best_is_accel, chi['accel'], chi['dte'])
+            var = np.where(best_is_accel, accel_var, dte_var)
+            rows.append({'index': i, 'shaft': shaft, 'orders': orders, 'chi2': chi, 'best_is_accel': best_is_accel,
+                         'power_dte_m2': chi['best'] * var / 2.0, 'noise_dte_m2': var})
+    return rows
+
+
+def family_chi2(evaluation, comparison, span='full'):
+    """Chi-square of the residual per order family, over all conditions, each order judged by the
+    sensor that sees it best (:func:`order_terms`).
+
+    Returns
+    -------
+    list of dict
         ``{'family': label, 'chi2', 'dof', 'z_score', 'above_floor'}`` (``z = (chi2 - dof) /
         sqrt(2 dof)``; ``above_floor``: ``FAMILY_Z_LIMIT``, ``FAMILY_RATIO_LIMIT``), largest ``z``
         first; labels ``'mesh harmonics'``, ``'pinion order n'``, ``'wheel order n'``,
@@ -476,29 +508,24 @@ def family_chi2(evaluation, comparison, span='full'):
     """
     g = comparison.geometry
     rows = {}
-    residual = comparison.residuals[span]
-    for i, t in enumerate(residual.targets):
-        for shaft in ('pinion', 'wheel'):
-            z = g.z1 if shaft == 'pinion' else g.z2
-            orders = t.measured.orders[shaft]
-            omega = 2.0 * math.pi * t.measured.frequencies_hz(shaft)
-            path = np.abs(residual.path(comparison.chain, i, 'accel', shaft)) * max(evaluation.accel_gain_scale,
-                                                                                  1e-12)
-            chi = {s: np.abs(evaluation.residual[i][s, shaft]) ** 2 * residual.weights[i][s, shaft]
-                   for s in ('dte', 'accel')}
-            dte_sd = np.sqrt(2.0 / residual.weights[i]['dte', shaft])
-            accel_as_dte_sd = np.sqrt(2.0 / residual.weights[i]['accel', shaft]) / (path * omega ** 2)
-            best = np.where(accel_as_dte_sd < dte_sd, chi['accel'], chi['dte'])
-            for order, value in zip(orders, best):
-                f = order_family(order, z)
-                label = 'mesh harmonics' if f == 0 else '%s order %d' % (shaft, f)
-                c, n = rows.get(label, (0.0, 0))
-                rows[label] = (c + float(value), n + 2)
+    for term in order_terms(evaluation, comparison, span):
+        z = g.z1 if term['shaft'] == 'pinion' else g.z2
+        for order, value in zip(term['orders'], term['chi2']['best']):
+            f = order_family(order, z)
+            label = 'mesh harmonics' if f == 0 else '%s order %d' % (term['shaft'], f)
+            c, n = rows.get(label, (0.0, 0))
+            rows[label] = (c + float(value), n + 2)
+    for i in range(len(comparison.residuals[span].targets)):
         c, n = rows.get('torque balance', (0.0, 0))
         rows['torque balance'] = (c + evaluation.chi2_blocks[i, 'torque', ''], n + 1)
-    out = []
-    for k, (c, n) in rows.items():
-        z = (c - n) / math.sqrt(2.0 * n)
-        out.append({'family': k, 'chi2': c, 'dof': n, 'z_score': z,
-                    'above_floor': bool(z > FAMILY_Z_LIMIT and c > FAMILY_RATIO_LIMIT * n)})
-    return sorted(out, key=lambda r: -r['z_score'])
+    return [family_row(k, c, n) for k, (c, n) in sorted(rows.items(), key=lambda kv: -_z(*kv[1]))]
+
+
+def _z(chi2, dof):
+    return (chi2 - dof) / math.sqrt(2.0 * dof)
+
+
+def family_row(label, chi2, dof):
+    """``{'family', 'chi2', 'dof', 'z_score', 'above_floor'}`` of a chi-square over ``dof`` degrees of freedom."""
+    return {'family': label, 'chi2': chi2, 'dof': dof, 'z_score': _z(chi2, dof),
+            'above_floor': bool(_z(chi2, dof) > FAMILY_Z_LIMIT and chi2 > FAMILY_RATIO_LIMIT * dof)}

@@ -7,6 +7,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+# the dashboard's browser tests need headless Chromium (Debian package)
+if ! command -v chromium >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null \
+      || { apt-get update -q >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null; }
+  else
+    echo "scripts/test.sh: chromium is missing: run 'sudo apt-get install chromium' (the dashboard tests need it)" >&2
+    exit 1
+  fi
+fi
 source scripts/env.sh
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 100 ))}
-exec python -m pytest -q test "$@"
+exec python -m pytest -q test docs/examples/effects "$@"

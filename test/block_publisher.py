@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from gear_bench.node_common import BenchNode
 from gear_bench.ros_io import BLOCK_QOS, block_to_msg
 
 FS_HZ = 50_000
@@ -44,7 +44,7 @@ def main():
         elif arg.startswith('--repeat='):
             repeat = {int(k) for k in arg[len('--repeat='):].split(',')}
     rclpy.init()
-    node = Node('block_publisher', namespace=ns)
+    node = BenchNode('block_publisher', namespace=ns)
     pubs = {t: node.create_publisher(Float64MultiArray, t, BLOCK_QOS) for t in TOPICS}
     deadline = time.monotonic() + 30
     while any(pubs[t].get_subscription_count() < 1 for t in wait):

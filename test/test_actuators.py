@@ -132,6 +132,16 @@ def test_watchdog_ramps_down_and_switches_the_output_off():
     assert drive.request_setpoint(300.0, 2.6)[0] and not drive.watchdog_tripped
 
 
+def test_refused_setpoints_do_not_feed_the_watchdog():
+    drive = ServoDrive(ServoDriveParameters(watchdog_timeout_s=0.5), setpoint_rpm=300.0)
+    refusals = {k: (lambda v=v, t=(k + 1) * DT: drive.request_setpoint(v, t))
+                for k, v in ((60, float('nan')), (70, -50.0), (80, 5000.0))}   # 0.61-0.81 s
+    _, commands = run_bench(drive, MagneticPowderBrake(), 150, events=refusals, feed_until_s=0.5)
+    states = [c.state for c in commands]
+    assert drive.rejections == 3 and '5000' in drive.last_rejection
+    assert DT * (states.index('watchdog') + 1) == pytest.approx(1.0, abs=1.5 * DT)   # last feed 0.49 s + 0.5 s
+
+
 def test_brake_step_follows_two_first_order_lags():
     params = BrakeParameters(hysteresis_current_a=0.0, torque_ramp_rate_n_m_per_s=1e6)
     brake = MagneticPowderBrake(params)

@@ -14,6 +14,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg  # noqa: E402
+from test_nodes import exited_cleanly  # noqa: E402
 
 FS, N = 50_000, 500
 Z1, Z2 = 21, 37
@@ -53,13 +54,13 @@ def in_order(k, stream):
     return [k]
 
 
-def run_analyzer(duration_s, pace, base_ns=None, transit=in_order):
+def run_analyzer(duration_s, pace, base_ns=None, transit=in_order, extra=()):
     """Start an analyzer process, feed it ``duration_s`` of measured and predicted blocks at
     ``pace`` x real time; return (metric messages with their receive time, dte_rms_m values,
     accel spectra, exit code, stderr). ``base_ns`` None: the DAQ time base is the node clock.
     ``transit(k, stream)`` lists the blocks of ``stream`` ('enc', 'acc', 'tq', 'pred') published at
     step ``k`` (faults in transit: [] drops, [k, k] repeats, a later step delays)."""
-    proc = start_analyzer('predictor_namespace:=/pred', 'window_s:=1.0')
+    proc = start_analyzer('predictor_namespace:=/pred', 'window_s:=1.0', *extra)
     rclpy.init()
     node = rclpy.create_node('analyzer_feeder', namespace='/bench')
     try:
@@ -121,7 +122,7 @@ def run_analyzer(duration_s, pace, base_ns=None, transit=in_order):
 
 def test_live_metrics_rate_latency_and_values():
     received, rms_topic, spectra, code, err = run_analyzer(3.0, pace=1.0)
-    assert code == 0, err
+    assert exited_cleanly('analyzer', code, err), err
     assert 'Traceback' not in err
     # 3 s of blocks every 25 blocks: 12 updates at 4 Hz (>= 2 Hz required)
     assert len(received) >= 10, err
@@ -155,10 +156,14 @@ def test_live_metrics_rate_latency_and_values():
 
 
 def test_metrics_depend_on_the_data_only_not_on_the_pace():
-    """The lockstep promise: the same blocks at 1x and 4x give the same numbers to the last digit."""
+    """The lockstep promise: the same blocks at 1x and 4x give the same numbers to the last digit.
+
+    The updates skipped to keep up with a fast pace (``min_update_interval_s``, a wall-clock rule
+    whose outcome depends on the machine's load) are switched off: every update is published at
+    both paces and compared."""
     def by_sample(pace):
-        received, _, _, code, err = run_analyzer(2.0, pace, base_ns=10**12)
-        assert code == 0, err
+        received, _, _, code, err = run_analyzer(2.0, pace, base_ns=10**12, extra=('min_update_interval_s:=0.0',))
+        assert exited_cleanly('analyzer', code, err), err
         out = {}
         for _, msg in received:
             kv = {k.key: k.value for k in msg.status[0].values}
@@ -167,7 +172,7 @@ def test_metrics_depend_on_the_data_only_not_on_the_pace():
 
     slow, fast = by_sample(1.0), by_sample(4.0)
     common = sorted(set(slow) & set(fast))
-    assert len(common) >= 3
+    assert set(slow) == set(fast) and len(common) >= 7       # 2 s at one update per 25 blocks
     assert max(slow) == max(fast)      # the last update is never skipped for good
     for key in common:
         assert slow[key] == fast[key]
@@ -188,7 +193,7 @@ def test_blocks_dropped_or_repeated_in_transit_are_counted():
         return [k]
     # a block missing from one stream is given up after the pairing wait (150 blocks in real time)
     received, _, _, code, err = run_analyzer(4.0, pace=1.0, transit=transit)
-    assert code == 0, err
+    assert exited_cleanly('analyzer', code, err), err
     status, values = final_metrics(received)
     assert int(values['dropped_blocks']) == 1 and int(values['ignored_blocks']) == 1, values
     assert status.level == DiagnosticStatus.WARN and '1 measured blocks dropped' in status.message
@@ -200,7 +205,7 @@ def test_a_stalled_input_is_named_and_nothing_is_lost_when_it_resumes():
             return [k]
         return [] if k < 150 else (list(range(100, 151)) if k == 150 else [k])
     received, _, _, code, err = run_analyzer(2.5, pace=1.0, transit=transit)
-    assert code == 0, err
+    assert exited_cleanly('analyzer', code, err), err
     stale = [m.status[0] for _, m in received if any(kv.key == 'stale_inputs' for kv in m.status[0].values)]
     assert len(stale) == 1 and stale[0].level == DiagnosticStatus.WARN, [s.message for s in stale]
     assert 'stale input: no daq/accel block for seq 100' in stale[0].message

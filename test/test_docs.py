@@ -12,7 +12,8 @@ import pytest
 import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DOCUMENTED = ('gear_pair', 'servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer')
+DOCUMENTED = ('gear_pair', 'servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer', 'dashboard',
+              'foxglove_bridge')
 
 
 def _tables():

@@ -4,6 +4,7 @@ Every case runs real node processes. Waits are on events (the recorder's
 sidecar counts, status messages, process exits), not on wall time.
 """
 import json
+import math
 import os
 import signal
 import subprocess
@@ -71,14 +72,19 @@ class Up:
         return self.proc.returncode, out, err
 
 
+def blocks_in_bag(bag, topics=tuple('/bench/' + t for t in MEASURED)):
+    """(topic, seq, time the recorder received it [s]) of each block of ``topics`` in a bag, in log order."""
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
+        for conn, t_ns, raw in r.messages(connections=[c for c in r.connections if c.topic in topics]):
+            label = r.deserialize(raw, conn.msgtype).layout.dim[0].label
+            yield conn.topic, parse_sample_label(label)[2], t_ns * 1e-9
+
+
 def seqs_in_bag(bag):
     """{topic: [seq, ...]} of the block topics in a bag."""
     out = {}
-    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
-        for conn, _, raw in r.messages():
-            if conn.topic.split('/bench/', 1)[-1] in MEASURED:
-                label = r.deserialize(raw, conn.msgtype).layout.dim[0].label
-                out.setdefault(conn.topic, []).append(parse_sample_label(label)[2])
+    for topic, seq, _ in blocks_in_bag(bag):
+        out.setdefault(topic, []).append(seq)
     return out
 
 
@@ -113,16 +119,26 @@ def test_a_node_killed_with_sigkill_stops_the_bench_and_keeps_everything_recorde
 # ----------------------------------------------------------------------------- a sensor stream stalls
 
 def test_a_sensor_stream_that_stops_for_half_a_second_is_named_stale_and_nothing_is_lost(tmp_path):
-    up = Up(tmp_path, '--duration', '4', '--record', str(tmp_path / 'up_bag'))
+    """Three stops of the accelerometer, 2 s apart. Once in a full run the whole bench stood still
+    with the stopped node (every stream 0.5 s late in the bag, not the accelerometer alone): such a
+    stop is no stall of one input, so the test judges the stops from the bag and requires one."""
+    up = Up(tmp_path, '--duration', '8', '--record', str(tmp_path / 'up_bag'))
     pids = up.wait_started()
-    up.wait_recorded(100)
-    os.kill(pids['accelerometer'], signal.SIGSTOP)     # the accelerometer's DAQ channel stops ...
-    time.sleep(0.5)
-    os.kill(pids['accelerometer'], signal.SIGCONT)     # ... and resumes with its backlog
+    for n_blocks in (100, 300, 500):
+        up.wait_recorded(n_blocks)
+        os.kill(pids['accelerometer'], signal.SIGSTOP)     # the accelerometer's DAQ channel stops ...
+        time.sleep(0.5)
+        os.kill(pids['accelerometer'], signal.SIGCONT)     # ... and resumes with its backlog
     rc, out, err = up.finish()
     assert rc == 0, out + err
     seqs = seqs_in_bag(up.bag)
-    assert seqs['/bench/daq/accel'] == list(range(400))              # every block recorded
+    assert seqs['/bench/daq/accel'] == list(range(800)), out + err   # every block recorded
+    times = {'/bench/daq/accel': {}, '/bench/daq/encoders': {}}
+    for topic, seq, t_s in blocks_in_bag(up.bag, tuple(times)):
+        times[topic][seq] = t_s
+    late = [s for s in range(800) if times['/bench/daq/accel'][s] - times['/bench/daq/encoders'][s] > 0.3]
+    stalls = [s for i, s in enumerate(late) if i == 0 or s - late[i - 1] > 50]     # first seq of each
+    assert stalls, 'no stop stalled the accelerometer alone'
     stale = []
     with AnyReader([Path(up.bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
         conns = [c for c in r.connections if c.topic == '/bench/analysis/metrics']
@@ -130,10 +146,16 @@ def test_a_sensor_stream_that_stops_for_half_a_second_is_named_stale_and_nothing
             status = r.deserialize(raw, conn.msgtype).status[0]
             if status.message.startswith('stale input'):
                 stale.append(status)
-    assert stale and 'no daq/accel block' in stale[0].message, [s.message for s in stale]
-    assert stale[0].level == 1                                   # WARN (rosbags decodes the byte as int)
+    # other streams may be late too on a loaded machine; the stopped one must be among the stale inputs
+    named = [s for s in stale
+             if 'daq/accel' in {kv.key: kv.value for kv in s.values}['stale_inputs'].split(',')]
+    assert all('daq/accel' in s.message and s.level == 1 for s in named)   # WARN (rosbags: the byte as int)
+    waiting = [int({kv.key: kv.value for kv in s.values}['waiting_seq']) for s in named]
+    for first in stalls:                            # each stall of the accelerometer alone is named
+        assert any(first - 5 <= w <= first + 50 for w in waiting), (stalls, [s.message for s in stale])
     with open(os.path.join(up.log_dir, 'analyzer.log')) as f:
-        assert 'daq/accel came again' in f.read()
+        analyzer_log = f.read()
+    assert analyzer_log.count('daq/accel came again') >= len(stalls), analyzer_log
 
 
 # ----------------------------------------------------------------------------- a second bench
@@ -164,15 +186,13 @@ def test_bad_setpoints_are_refused_and_the_watchdog_ramps_the_loaded_drive_down(
     try:
         procs.start('servo_drive', 'servo_drive', common + ['setpoint_rpm:=300.0', 'watchdog_timeout_s:=1.0'])
         procs.start('brake', 'brake', common + ['setpoint_nm:=15.0'])
+        # refused before block 0 (the bench time of a refusal in a run depends on the machine's load;
+        # that refusals do not feed the watchdog is test_actuators' business)
+        collector.refuse_before_start(procs, {collector.setpoint_pub: [float('nan'), -50.0, 5000.0],
+                                              brake_pub: [float('nan'), -1.0, 1000.0]},
+                                      {'drive/status': 3, 'brake/status': 3})
         procs.start('gear_pair', 'gear_pair', common + [
-            'speed_up:=1.0', 'duration_s:=3.0', "start_subscribers:=['truth/plant=3','drive/status=1']"])
-        assert collector.spin_until(lambda: collector.setpoint_pub.get_subscription_count() > 0
-                                    and brake_pub.get_subscription_count() > 0
-                                    and collector.last_seq('drive/block') > 40, 60.0, procs)
-        for value in (float('nan'), -50.0, 5000.0):
-            collector.setpoint_pub.publish(Float64(data=value))
-        for value in (float('nan'), -1.0, 1000.0):
-            brake_pub.publish(Float64(data=value))
+            'speed_up:=1.0', 'duration_s:=3.0', "start_subscribers:=['truth/plant=3']"])
         assert collector.spin_until(lambda: collector.last_seq('drive/block') >= 280, 60.0, procs)
         collector.spin_until(lambda: False, 0.2)
     finally:
@@ -184,20 +204,23 @@ def test_bad_setpoints_are_refused_and_the_watchdog_ramps_the_loaded_drive_down(
     drive_msgs = [m.status[0].message for m in drive]
     brake_msgs = [m.status[0].message for m in brake]
     for text in ('setpoint nan rpm refused', 'setpoint -50.0 rpm refused', 'setpoint 5000 rpm refused'):
-        assert any(text in m for m in drive_msgs), (text, drive_msgs)
+        assert any(text in m for m in drive_msgs) and text in exits['servo_drive'][1], (text, drive_msgs)
     for text in ('torque setpoint nan N m refused', 'torque setpoint -1.0 N m refused',
                  'torque setpoint 1000.0 N m refused'):
-        assert any(text in m for m in brake_msgs), (text, brake_msgs)
+        assert any(text in m for m in brake_msgs) and text in exits['brake'][1], (text, brake_msgs)
+    assert all(m.status[0].level == DiagnosticStatus.WARN and '1000.0 N m refused' in m.status[0].message
+               for m in brake[3:])                             # the last refusal stays shown
     refused = [m for m in drive if 'refused' in m.status[0].message]
     assert all(status_values(m)['setpoint[rpm]'] == '300.0' for m in refused)    # the old setpoint stays
     speeds = {b.seq: b.channel('motor_speed[rpm]')[0] / 5.0 for b in collector.blocks['drive/block']}
     torques = {b.seq: b.channel('brake_torque[N*m]')[0] for b in collector.blocks['brake/block']}
     # running near 300 rpm while the brake soft-starts towards 15 N m (the speed loop droops a few %)
-    assert speeds[95] == pytest.approx(300.0, rel=0.05) and torques[95] > 12.0
+    loaded = [s for s in range(90, 100) if s in speeds and s in torques]      # 0.90-0.99 s
+    assert loaded and all(speeds[s] == pytest.approx(300.0, rel=0.05) and torques[s] > 12.0 for s in loaded)
     tripped = [m for m in drive if status_values(m)['state'] == 'watchdog']
     assert tripped and tripped[0].status[0].level == DiagnosticStatus.ERROR
     t_trip = tripped[0].header.stamp.sec + tripped[0].header.stamp.nanosec * 1e-9
-    assert t_trip == pytest.approx(1.0, abs=0.03)             # refused setpoints do not feed the watchdog
+    assert t_trip == pytest.approx(1.0, abs=0.03)             # the parameter setpoint, fed at block 0
     assert max(speeds[s] for s in speeds if s > 250) < 5.0    # ramped down to standstill under load
     drive_off = {b.seq: b.channel('drive_enabled[-]')[0] for b in collector.blocks['drive/block']}
     assert drive_off[max(drive_off)] == 0.0                   # the drive output is off at standstill
@@ -205,6 +228,10 @@ def test_bad_setpoints_are_refused_and_the_watchdog_ramps_the_loaded_drive_down(
 
 
 # ----------------------------------------------------------------------------- an actuator dies (ros2 launch)
+
+def _pinion_rpm(block):
+    return block.channel('pinion_speed[rad/s]').mean() * 30.0 / math.pi
+
 
 def test_without_drive_commands_the_real_time_plant_coasts_against_the_brake_and_says_so(context, tmp_path):
     """Run by hand or by `ros2 launch` (which keeps the other nodes running), a dead drive leaves
@@ -222,16 +249,18 @@ def test_without_drive_commands_the_real_time_plant_coasts_against_the_brake_and
         killed_seq = collector.last_seq('truth/plant')
         assert collector.spin_until(lambda: any(
             m.status[0].level == DiagnosticStatus.ERROR for m in collector.status['gear_pair/status']), 10.0)
-        assert collector.spin_until(lambda: collector.last_seq('truth/plant') > killed_seq + 150, 10.0)
+        # coasting down against the brake: wait for the pinion to fall below half its speed
+        assert collector.spin_until(lambda: _pinion_rpm(collector.blocks['truth/plant'][-1]) < 150.0, 30.0)
     finally:
         exits = procs.stop(lambda name: signal.SIGTERM)
         collector.close()
     assert all(code == 0 for code, _ in exits.values()), exits
-    error = next(m.status[0] for m in collector.status['gear_pair/status']
-                 if m.status[0].level == DiagnosticStatus.ERROR)
-    assert error.message.startswith('no drive command since block') and 'the pinion coasts' in error.message
-    speed = {b.seq: b.channel('pinion_speed[rad/s]').mean() * 30 / 3.141592653589793
-             for b in collector.blocks['truth/plant']}
+    # the drive's loss is an ERROR naming it; on a loaded machine the brake's commands were once
+    # late for 1 s at the same moment, and the same message named that too (brake released)
+    errors = [m.status[0].message for m in collector.status['gear_pair/status']
+              if m.status[0].level == DiagnosticStatus.ERROR]
+    assert any('no drive command since block' in e and 'the pinion coasts' in e for e in errors), errors
+    speed = {b.seq: _pinion_rpm(b) for b in collector.blocks['truth/plant']}
     assert speed[killed_seq - 20] == pytest.approx(300.0, rel=0.05)
     assert speed[max(speed)] < 0.5 * speed[killed_seq - 20]      # coasting down against the brake
     assert 'no drive command for' in exits['gear_pair'][1]        # logged once, as an error

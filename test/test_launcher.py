@@ -3,6 +3,7 @@ import os
 import random
 import subprocess
 import sys
+import warnings
 
 import pytest
 
@@ -92,7 +93,9 @@ def test_bench_lockstep_topic_setpoints_clean_stop_and_every_block_recorded(tmp_
         assert bench.predicted_blocks == 250      # one prediction per measured block
     codes = bench.returncodes
     assert set(codes) == set(launcher.SUITE) | {'recorder', 'predictor'}
-    assert all(c == 0 for c in codes.values()), bench.failures()
+    assert not bench.failures(), bench.failures()
+    for warning in bench.teardown_deadlines():
+        warnings.warn(warning)
     counts = bench.recorder_counts()
     for topic in MEASURED_BLOCKS:   # gear_pair stops at 2.5 s: 250 blocks of 10 ms, first to last
         # commands computed from block k are for block k + PLC_IO_DELAY_SCANS

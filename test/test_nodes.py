@@ -13,6 +13,7 @@ import signal as os_signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -21,11 +22,11 @@ from scipy import signal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
+from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
 from gear_model.bench_plant import BenchPlant
@@ -76,27 +77,51 @@ class Procs:
         with open(os.path.join(self.log_dir, name + '.log'), errors='replace') as f:
             return f.read()
 
-    def stop(self, sig_for=lambda name: os_signal.SIGINT, timeout_s=15.0):
-        """Signal every process; return {name: (exit code, log)}."""
-        for name, proc in self.procs.items():
+    def stop(self, sig_for=lambda name: os_signal.SIGINT, timeout_s=30.0):
+        """Signal the processes one at a time, the last started first; return {name: (exit code, log)}.
+
+        Like ``gear-bench up`` (one node's teardown at a time). A process
+        still running ``timeout_s`` after its signal is 'hung': it is sent
+        SIGUSR1 first (run_node's faulthandler prints every thread's stack
+        into its log, which the failure shows), then killed.
+        """
+        result = {}
+        for name in reversed(list(self.procs)):
+            proc = self.procs[name]
             if proc.poll() is None:
                 proc.send_signal(sig_for(name))
-        result = {}
-        for name, proc in self.procs.items():
             try:
                 code = proc.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired:
+                proc.send_signal(os_signal.SIGUSR1)
+                time.sleep(1.0)
                 proc.kill()
+                proc.wait()
                 code = 'hung'
             result[name] = (code, self.log(name))
         return result
+
+
+def exited_cleanly(name, code, log):
+    """True for exit code 0; also for a node ended by its rclpy teardown deadline, with a warning.
+
+    That deadline (node_common.TEARDOWN_DEADLINE_S) ends a node whose Fast DDS
+    teardown blocked after ``close()`` had flushed everything; its log holds
+    the stacks, which must show the teardown. The warning shows in pytest's
+    summary, so each occurrence is counted (docs/reliability.md).
+    """
+    if code == -TEARDOWN_DEADLINE_SIGNAL and 'in _teardown' in log:
+        warnings.warn('%s: rclpy teardown passed its deadline (stacks: %s)' % (
+            name, ' | '.join(l.strip() for l in log.splitlines() if l.strip().startswith('File'))[:600]))
+        return True
+    return code == 0
 
 
 class Collector:
     """Test-side rclpy node collecting every bench topic."""
 
     def __init__(self, context, namespace='/bench'):
-        self.node = Node('test_collector', namespace=namespace, context=context)
+        self.node = BenchNode('test_collector', namespace=namespace, context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.blocks = {t: [] for t in BLOCK_TOPICS}
@@ -133,6 +158,20 @@ class Collector:
         self.blocks[topic].append(msg_to_block(msg))
         if topic == 'truth/plant':
             self.received_ns.append(time.time_ns())
+
+    def refuse_before_start(self, procs, requests, answers, timeout_s=60.0):
+        """Publish bad ``requests`` ({publisher: [value, ...]}) to the actuators before gear_pair starts,
+        and wait for their ``answers`` ({status topic: rejections}) on the statuses they publish at once."""
+        topics = list(answers) + ['drive/block', 'brake/block']
+        assert self.spin_until(lambda: self.matched(topics) and all(
+            pub.get_subscription_count() > 0 for pub in requests), timeout_s, procs), 'actuators not matched'
+        self.spin_until(lambda: False, 1.0)      # the actuators' side of the matches, not observable here
+        for pub, values in requests.items():
+            for value in values:
+                pub.publish(Float64(data=value))
+        assert self.spin_until(lambda: all(any(status_values(m)['rejections'] == str(n) for m in self.status[topic])
+                                           for topic, n in answers.items()), timeout_s, procs), {
+            topic: [m.status[0].message for m in self.status[topic]] for topic in answers}
 
     def matched(self, topics):
         """True when each subscription in ``topics`` is matched with a publisher."""
@@ -222,8 +261,35 @@ def run(context, tmp_path_factory):
 
 def test_every_node_exits_cleanly_on_sigint_and_sigterm(run):
     for name, (code, log) in run.exits.items():
-        assert code == 0, '%s exited with %s:\n%s' % (name, code, log)
+        assert exited_cleanly(name, code, log), '%s exited with %s:\n%s' % (name, code, log)
         assert 'Traceback' not in log, '%s:\n%s' % (name, log)
+
+
+# a node whose destroy_node blocks in C with the GIL held, as Fast DDS was seen to (PyDLL keeps the GIL)
+BLOCKED_TEARDOWN = """
+import ctypes, sys, threading
+from gear_bench.node_common import BenchNode, run_node
+class Blocked(BenchNode):
+    def __init__(self):
+        super().__init__('blocked')
+        self.create_timer(0.05, lambda: print('spinning', flush=True))
+    def destroy_node(self):
+        ctypes.PyDLL(None).sleep(120)
+sys.exit(run_node(Blocked))
+"""
+
+
+def test_a_teardown_blocked_with_the_gil_held_ends_at_its_deadline_with_the_stacks():
+    proc = subprocess.Popen([sys.executable, '-c', BLOCKED_TEARDOWN], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == 'spinning'
+    proc.send_signal(os_signal.SIGINT)
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    elapsed = time.monotonic() - t0
+    assert proc.returncode == -TEARDOWN_DEADLINE_SIGNAL, (proc.returncode, err)
+    assert TEARDOWN_DEADLINE_S <= elapsed < TEARDOWN_DEADLINE_S + 5, elapsed
+    assert 'Timeout' in err and 'in destroy_node' in err and 'in _teardown' in err, err
 
 
 def test_gear_pair_status_is_ok_through_a_healthy_lockstep_run(run):
@@ -309,7 +375,7 @@ def test_results_do_not_depend_on_the_speed_up(run, context, tmp_path):
     """The same scenario at speed_up 1 (wall-clock paced) gives bit-identical blocks."""
     duration = 1.0
     collector, exits = run_suite(context, str(tmp_path), run.scenario, 1.0, duration, sensors=('encoders',))
-    assert all(code == 0 for code, _ in exits.values()), exits
+    assert all(exited_cleanly(n, code, log) for n, (code, log) in exits.items()), exits
     n = int(round(duration / BLOCK_S))
     for topic in ('truth/plant', 'daq/encoders', 'drive/block', 'brake/block'):
         slow = {b.seq: b.data for b in collector.blocks[topic] if b.seq < n}
@@ -457,31 +523,35 @@ def test_drive_refuses_900_rpm_and_the_watchdog_ramps_down(context, tmp_path):
     try:
         procs.start('servo_drive', 'servo_drive', common + ['setpoint_rpm:=150.0', 'watchdog_timeout_s:=0.5'])
         procs.start('brake', 'brake', common + ['setpoint_nm:=2.0'])
+        # refused before block 0, so that its place in bench time does not depend on the machine's load
+        collector.refuse_before_start(procs, {collector.setpoint_pub: [900.0]}, {'drive/status': 1})
         procs.start('gear_pair', 'gear_pair', common + [
-            'speed_up:=1.0', 'duration_s:=1.5', "start_subscribers:=['truth/plant=3','drive/status=1']"])
-        assert collector.spin_until(lambda: collector.setpoint_pub.get_subscription_count() > 0
-                                    and collector.last_seq('drive/block') > 20, 30.0, procs)
-        collector.setpoint_pub.publish(Float64(data=900.0))
+            'speed_up:=1.0', 'duration_s:=1.5', "start_subscribers:=['truth/plant=3']"])
         assert collector.spin_until(lambda: collector.last_seq('drive/block') >= 150, 30.0, procs)
         collector.spin_until(lambda: False, 0.2)
     finally:
         exits = procs.stop(lambda name: os_signal.SIGTERM)
         collector.close()
-    assert all(code == 0 for code, _ in exits.values()), exits
+    assert all(exited_cleanly(n, code, log) for n, (code, log) in exits.items()), exits
     drive_log = exits['servo_drive'][1]
     status = collector.status['drive/status']
-    refused = [m for m in status if '900' in m.status[0].message]
-    assert refused, [m.status[0].message for m in status]
-    assert refused[0].status[0].level == DiagnosticStatus.WARN
-    assert '800' in refused[0].status[0].message and 'permissible' in refused[0].status[0].message
+    # the refusal stays in every status (last_rejection) and is its message (WARN) until the watchdog trips
+    reason = status_values(status[0])['last_rejection']
+    assert '900' in reason and '800' in reason and 'permissible' in reason
+    assert all(status_values(m)['last_rejection'] == reason and status_values(m)['rejections'] == '1'
+               for m in status)
     assert '900' in drive_log                    # logged with the reason
-    assert status_values(refused[0])['setpoint[rpm]'] == '150.0'    # the old setpoint stays
+    before = [m for m in status if status_values(m)['state'] != 'watchdog']
+    assert all(m.status[0].level == DiagnosticStatus.WARN and m.status[0].message == reason
+               and status_values(m)['setpoint[rpm]'] == '150.0' for m in before)   # the old setpoint stays
     speeds = {b.seq: b.channel('motor_speed[rpm]')[0] / 5.0 for b in collector.blocks['drive/block']}   # input shaft rpm
-    assert speeds[45] == pytest.approx(150.0, rel=0.03)             # running on the 150 rpm setpoint
+    before_trip = [speeds[s] for s in range(38, 49) if s in speeds]   # 0.38-0.48 s, before the watchdog
+    assert before_trip and all(v == pytest.approx(150.0, rel=0.03) for v in before_trip)   # on the 150 rpm setpoint
     tripped = [m for m in status if status_values(m)['state'] == 'watchdog']
     assert tripped and tripped[0].status[0].level == DiagnosticStatus.ERROR
     t_trip = tripped[0].header.stamp.sec + tripped[0].header.stamp.nanosec * 1e-9
     assert t_trip == pytest.approx(0.5, abs=0.03)                    # parameter setpoint at t = 0
+    assert all(status_values(m)['setpoint[rpm]'] == '0.0' for m in tripped)
     assert max(speeds[s] for s in speeds if s > 100) < 5.0           # ramped down to standstill
 
 
@@ -529,7 +599,7 @@ def test_real_time_mode_paces_on_the_wall_clock_and_reports_its_lag(context, tmp
     finally:
         exits = procs.stop(lambda name: os_signal.SIGINT)
         collector.close()
-    assert all(code == 0 for code, _ in exits.values()), exits
+    assert all(exited_cleanly(n, code, log) for n, (code, log) in exits.items()), exits
     plant = collector.blocks['truth/plant']
     t0 = plant[0].t0_ns
     assert abs(t0 - collector.received_ns[0]) < 2e9                # DAQ time is wall-clock time
@@ -584,7 +654,7 @@ def test_predictor_skips_bad_measured_blocks_and_seq_gaps_with_a_counted_warning
     finally:
         exits = procs.stop()
         collector.close()
-    assert exits['predictor'][0] == 0, exits
+    assert exited_cleanly('predictor', *exits['predictor']), exits
     predicted = collector.blocks['/predictor/predicted']
     assert [b.seq for b in predicted] == [k for k in sent if k not in (bad_speed, bad_torque)]
     speed = np.concatenate([b.channel('pinion_speed[rad/s]') for b in predicted]) * 30 / math.pi

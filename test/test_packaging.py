@@ -143,7 +143,9 @@ def test_launch_file_references_existing_executables_and_config(monkeypatch):
     (opaque,) = [a for a in description if isinstance(a, launch.actions.OpaqueFunction)]
     context = dict(args, record='true', speed_up='max')
     nodes = [a for a in opaque.kwargs['function'](context)]
-    assert sorted(n.kwargs['executable'] for n in nodes) == sorted(NODES)
+    from gear_bench.launcher import SUITE, VIEWERS
+    assert sorted(NODES) == sorted(SUITE + ('recorder',) + VIEWERS)       # the viewers are `up` options
+    assert sorted(n.kwargs['executable'] for n in nodes) == sorted(SUITE + ('recorder',))
     for n in nodes:
         assert n.kwargs['package'] == 'gear_bench'
         assert os.access(os.path.join(PREFIX, 'lib', 'gear_bench', n.kwargs['executable']), os.X_OK)

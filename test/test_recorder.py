@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from gear_bench import recording
+from test_nodes import exited_cleanly
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PUBLISHER = os.path.join(REPO, 'test', 'block_publisher.py')
@@ -110,7 +111,7 @@ def test_counts_equal_published_over_10s_full_rate_with_truth_marked(env, tmp_pa
     published = publish(env, 10.0, wait_truth=True)
     wait_counted(bag, published)
     rc, log = stop(rec)
-    assert rc == 0, log
+    assert exited_cleanly('recorder', rc, log), log
     assert set(published) == set(MEASURED) | {'/bench/truth/plant'}
     assert all(n == 1000 for n in published.values()), published
     seqs, custom = read_rosbags(bag)
@@ -146,7 +147,7 @@ def test_truth_excluded_status_topic_counts_and_sigterm_close_sqlite3_metadata(e
     finally:
         rclpy.shutdown()
     rc, log = stop(rec, signal.SIGTERM)
-    assert rc == 0, log
+    assert exited_cleanly('recorder', rc, log), log
     assert got, 'no status on /bench/recorder/status'
     values = {kv.key: kv.value for kv in got[-1].status[0].values}
     for t in MEASURED:
@@ -218,7 +219,7 @@ def test_configured_topic_list_records_only_those(env, tmp_path):
     assert out.returncode == 0, out.stderr
     published = json.loads(out.stdout.strip().splitlines()[-1])['counts']
     rc, log = stop(rec)
-    assert rc == 0, log
+    assert exited_cleanly('recorder', rc, log), log
     seqs, custom = read_rosbags(bag)
     assert {t: len(s) for t, s in seqs.items()} == {t: published[t] for t in ('/bench/daq/accel', '/bench/truth/plant')}
     assert custom[recording.TRUTH_KEY] == '/bench/truth/plant'
@@ -242,7 +243,7 @@ def test_a_second_sigint_during_shutdown_still_closes_cleanly(env, tmp_path):
             proc.send_signal(signal.SIGINT)
     for name, proc in (('recorder', rec), ('encoders', node)):
         out, _ = proc.communicate(timeout=20)
-        assert proc.returncode == 0, (name, proc.returncode, out)
+        assert exited_cleanly(name, proc.returncode, out), (name, proc.returncode, out)
     seqs, custom = read_rosbags(bag)             # metadata.yaml written: the bag was closed
     assert seqs['/bench/daq/encoders'] == list(range(200))
     assert recording.read_sidecar(bag)['state'] == 'closed'
@@ -256,7 +257,7 @@ def test_blocks_dropped_or_repeated_in_transit_are_recorded_as_received_and_coun
     assert out.returncode == 0, out.stderr
     published = json.loads(out.stdout.strip().splitlines()[-1])['counts']
     rc, log = stop(rec)
-    assert rc == 0, log
+    assert exited_cleanly('recorder', rc, log), log
     seqs, custom = read_rosbags(bag)
     assert seqs['/bench/daq/accel'] == [k for k in range(200) if k != 50]
     assert seqs['/bench/daq/encoders'] == sorted(list(range(200)) + [80, 81])    # raw: every message kept

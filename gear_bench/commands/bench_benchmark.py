@@ -12,6 +12,13 @@
 3. Recorder alone: the five measured block topics published from this process
    at ``--recorder-factor`` times full rate (100 blocks/s each) for 3 s;
    blocks recorded vs published.
+With ``--dashboard``: the real-time run twice, side by side, without and with
+the dashboard (``up --dashboard``) and a headless Chromium showing it: the
+dashboard's and the browser's CPU, the overruns and drops of both runs, the
+page's update rate and its latency from acquisition to drawn (the newest
+sample's bench time, which in real time is this machine's clock, against the
+browser's clock when the frame is drawn), then exits.
+
 4. Message cost: one truth/plant-sized block (500 x 12 float64) published from
    this process at 1 kHz to a sink process spinning the EventsExecutor as the
    nodes do; CPU per message of the publisher (less the same sleep loop without
@@ -32,11 +39,11 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 
 import gear_bench
+from gear_bench.node_common import BenchNode
 from gear_bench import recording
 from gear_bench.launcher import BLOCK_TOPICS, Bench, BenchError
 from gear_bench.ros_io import BLOCK_QOS, block_to_msg
@@ -55,6 +62,8 @@ def add_arguments(p):
     p.add_argument('--recorder-factor', type=float, default=10.0, metavar='X',
                    help='recorder throughput test at X times full rate (default 10)')
     p.add_argument('--json', action='store_true', help='print the figures as JSON')
+    p.add_argument('--dashboard', action='store_true',
+                   help='only the real-time run, without and with the dashboard and a headless browser')
 
 
 def cpu_seconds(pid):
@@ -62,6 +71,17 @@ def cpu_seconds(pid):
     with open('/proc/%d/stat' % pid) as f:
         fields = f.read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def _tree_cpu(browser):
+    """{pid: CPU seconds} of the browser's processes alive now."""
+    out = {}
+    for pid in browser.pids():
+        try:
+            out[pid] = cpu_seconds(pid)
+        except OSError:
+            pass
+    return out
 
 
 class Monitor:
@@ -75,7 +95,7 @@ class Monitor:
     def __init__(self, namespace):
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node('bench_benchmark', namespace=namespace, context=self.context)
+        self.node = BenchNode('bench_benchmark', namespace=namespace, context=self.context)
         self.status = {}
         self.bench_time_samples = []       # (wall monotonic [s], gear_pair bench time [s])
         for topic in STATUS_TOPICS:
@@ -132,12 +152,19 @@ def _drops(bench):
                 'first_seq': counts.get(t, {}).get('first_seq')} for t in topics}
 
 
-def _run(scenario, duration_s, speed_up, workdir, tag):
+def _run(scenario, duration_s, speed_up, workdir, tag, dashboard=False):
+    from gear_bench.browser import Browser, free_port
+    port = free_port()
     bench = Bench(scenario=scenario, duration_s=duration_s, record=os.path.join(workdir, tag),
-                  speed_up=speed_up, log_dir=os.path.join(workdir, tag + '_logs'))
+                  speed_up=speed_up, log_dir=os.path.join(workdir, tag + '_logs'),
+                  viewers={'dashboard': {'port': port}} if dashboard else None)
     monitor = Monitor(bench.namespace)
+    browser = None
+    page = None
     try:
         bench.start()
+        if dashboard:
+            browser = Browser('http://127.0.0.1:%d/' % port, workdir)
         deadline = time.monotonic() + 120
         while (bench.bench_time_s or 0.0) < min(1.0, duration_s / 2):
             bench.check()
@@ -146,6 +173,9 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
             time.sleep(0.05)
         t_a = time.monotonic()
         cpu_a = {n: cpu_seconds(p.pid) for n, p in bench.processes.items()}
+        if browser is not None:
+            updates_a = browser.evaluate('dashboard.updates') or 0
+            browser_a = _tree_cpu(browser)
         # CPU over the integration only: until the plant reaches the duration (not the drain after it)
         deadline = time.monotonic() + max(120.0, 5 * duration_s)
         while (bench.bench_time_s or 0.0) < duration_s - 1e-9 and time.monotonic() < deadline:
@@ -154,10 +184,22 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
         t_b = time.monotonic()
         cpu = {n: round(100.0 * (cpu_seconds(p.pid) - cpu_a[n]) / (t_b - t_a), 1)
                for n, p in bench.processes.items()}
+        if browser is not None:
+            lat = sorted(browser.evaluate('dashboard.latencies_s.slice(-200)') or [])
+            browser_b = _tree_cpu(browser)
+            used = sum(v - browser_a.get(pid, 0.0) for pid, v in browser_b.items())
+            page = {'browser_cpu_percent': round(100.0 * used / (t_b - t_a), 1),
+                    'updates_per_s': round(((browser.evaluate('dashboard.updates') or 0) - updates_a) / (t_b - t_a), 2),
+                    'latency_median_s': lat[len(lat) // 2] if lat else None,
+                    'latency_p95_s': lat[int(0.95 * (len(lat) - 1))] if lat else None,
+                    'latency_max_s': lat[-1] if lat else None, 'latency_samples': len(lat),
+                    'page_errors': browser.evaluate('dashboard.errors')}
         bench.wait(timeout_s=max(120.0, 5 * duration_s))
         counters = monitor.counters()
         speed = monitor.speed_up(duration_s)
     finally:
+        if browser is not None:
+            browser.close()
         monitor.close()
         bench.stop()
     if bench.failures():
@@ -167,7 +209,7 @@ def _run(scenario, duration_s, speed_up, workdir, tag):
     return {'cpu_percent': cpu, 'cpu_total_percent': round(sum(cpu.values()), 1),
             'status_counters': counters, 'recorder': drops, 'analyzer_dropped_blocks': analyzer_drops,
             'dropped_blocks': sum(d['missing_blocks'] or 0 for d in drops.values()) + analyzer_drops,
-            'measured_speed_up': None if speed is None else round(speed, 2)}
+            'measured_speed_up': None if speed is None else round(speed, 2), 'page': page}
 
 
 def _child_env():
@@ -186,7 +228,7 @@ def recorder_throughput(factor, workdir, seconds=3.0):
                             '-p', 'bag_path:=' + bag], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node('recorder_benchmark_publisher', namespace=ns, context=context)
+    node = BenchNode('recorder_benchmark_publisher', namespace=ns, context=context)
     try:
         channels = {'daq/encoders': 4, 'daq/torque': 4, 'daq/accel': 2, 'drive/block': 3, 'brake/block': 2}
         pubs = {t: node.create_publisher(Float64MultiArray, t, BLOCK_QOS) for t in channels}
@@ -228,7 +270,7 @@ def _message_sink(n_messages):
     """Sink process: take ``n_messages`` blocks as the nodes do, print CPU seconds per message."""
     from rclpy.experimental import EventsExecutor
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = Node('message_cost_sink')
+    node = BenchNode('message_cost_sink')
     marks = []
 
     def on_block(msg):
@@ -258,7 +300,7 @@ def message_cost(n_messages=3000, rate_hz=1000.0):
                              str(n_messages)], env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node('message_cost_source', context=context)
+    node = BenchNode('message_cost_source', context=context)
     pub = node.create_publisher(Float64MultiArray, MESSAGE_COST_TOPIC, BLOCK_QOS)
     data = np.random.default_rng(0).normal(size=(500, 12))
     names = ['c%d[-]' % i for i in range(12)]
@@ -298,9 +340,44 @@ def message_cost(n_messages=3000, rate_hz=1000.0):
             'receive_us': round(1e6 * float(out.strip()), 1)}
 
 
+def _dashboard_run(args, workdir, result):
+    """Real time without and with the dashboard and a browser, side by side (module docstring)."""
+    try:
+        result['without_dashboard'] = _run(args.scenario, args.duration, None, workdir, 'realtime')
+        result['with_dashboard'] = _run(args.scenario, args.duration, None, workdir, 'realtime_dashboard',
+                                        dashboard=True)
+    except (BenchError, RuntimeError) as exc:
+        print('bench-benchmark: %s' % exc)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=1, sort_keys=True))
+        return 0
+    a, b = result['without_dashboard'], result['with_dashboard']
+    page = b['page']
+    print('bench-benchmark --dashboard: %g s bench time at 50 kHz real time per run, %d cores, runs in %s' % (
+        args.duration, result['cores'], workdir))
+    print('  suite CPU total: %.1f %% without, %.1f %% with the dashboard (dashboard %.1f %%, browser %.1f %%)' % (
+        a['cpu_total_percent'], b['cpu_total_percent'], b['cpu_percent'].get('dashboard', 0.0),
+        page['browser_cpu_percent']))
+    print('  status counters without: %s' % json.dumps(a['status_counters'], sort_keys=True))
+    print('  status counters with:    %s' % json.dumps(b['status_counters'], sort_keys=True))
+    print('  dropped blocks: %d without, %d with' % (a['dropped_blocks'], b['dropped_blocks']))
+    print('  page: %.2f updates/s; acquisition -> drawn latency median %s s, 95th percentile %s s, max %s s '
+          '(%d frames); page errors %s' % (page['updates_per_s'], _fmt(page['latency_median_s']),
+                                          _fmt(page['latency_p95_s']), _fmt(page['latency_max_s']),
+                                          page['latency_samples'], page['page_errors']))
+    return 0
+
+
+def _fmt(v):
+    return 'n/a' if v is None else '%.3f' % v
+
+
 def run(args):
     workdir = tempfile.mkdtemp(prefix='gear_bench_benchmark_')
     result = {'cores': os.cpu_count(), 'duration_s': args.duration, 'workdir': workdir}
+    if args.dashboard:
+        return _dashboard_run(args, workdir, result)
     try:
         result['real_time'] = _run(args.scenario, args.duration, None, workdir, 'realtime')
         lock = _run(args.scenario, args.duration, 'max', workdir, 'lockstep_max')

@@ -12,7 +12,7 @@ import json
 import os
 import sys
 
-from gear_bench.analysis_inputs import InputError, add_window_argument, check_output, load_inputs
+from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, add_window_argument, check_output, load_inputs
 from gear_model.calibration import calibrate
 from gear_model.parameters import ParameterError
 
@@ -24,6 +24,7 @@ def add_arguments(p):
     p.add_argument('--write', metavar='M_cal.yaml', required=True, help='the calibrated model file to write')
     p.add_argument('--json', action='store_true', help='print the calibration as JSON')
     add_window_argument(p)
+    add_effects_dir_argument(p)
 
 
 def _table(cal):
@@ -42,7 +43,7 @@ def _table(cal):
 def run(args):
     try:
         check_output(args.write, '--write')
-        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window)
+        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window, args.effects_dir)
         cal = calibrate(measurement, model, chain)
     except InputError as exc:
         print('gear-bench calibrate: error: %s' % exc, file=sys.stderr)

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 import yaml
 
-from gear_bench.analysis_inputs import InputError, add_window_argument, check_output, load_inputs, load_model
+from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, add_window_argument, check_output, load_inputs, load_model
 from gear_model import analysis as an
 from gear_model.compare import compare_history
 from gear_model.geometry import GearGeometry
@@ -34,6 +34,7 @@ def add_arguments(p):
     p.add_argument('--json', action='store_true', help='print the result as JSON (keys: docs/analysis.md)')
     p.add_argument('--report', metavar='DIR', default=None, help='write report.md and PNG plots into DIR')
     add_window_argument(p)
+    add_effects_dir_argument(p)
 
 
 def _value(text):
@@ -226,11 +227,11 @@ def run(args):
     try:
         if args.report:
             check_output(args.report, '--report', directory=True)
-        model, _ = load_model(args.model)
+        model, _ = load_model(args.model, args.effects_dir)
         steps = [parse_add(s) for s in args.add]
         for name, params in steps:       # validate every step before reading the bag
             model.with_effect(name, **params)
-        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window)
+        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window, args.effects_dir)
         history = compare_history(measurement, model, chain, steps)
     except (InputError, ParameterError, FloatingPointError) as exc:
         print('gear-bench compare: error: %s' % exc, file=sys.stderr)

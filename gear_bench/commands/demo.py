@@ -50,6 +50,8 @@ def add_arguments(p):
                    help='diagnose/add rounds at most (default 2: find, then confirm nothing is left)')
     p.add_argument('--bag', default=None, metavar='BAG',
                    help='skip the faulty bench run and analyse this existing bag instead')
+    p.add_argument('--dashboard', nargs='?', type=int, const=8080, default=None, metavar='PORT',
+                   help='serve the live dashboard of the bench runs on http://127.0.0.1:PORT/ (default 8080)')
     p.add_argument('--calibration-bag', default=None, metavar='BAG',
                    help='skip the healthy bench run and calibrate on this existing bag instead')
 
@@ -63,7 +65,10 @@ def _record(args, scenario, bag, what):
     speed_up = None if args.speed_up == 'realtime' else args.speed_up
     _say('== %s: bench run of scenario %s, recording %s' % (what, scenario, bag))
     started = time.monotonic()
-    bench = Bench(scenario=scenario, record=bag, speed_up=speed_up)
+    viewers = None if args.dashboard is None else {'dashboard': {'port': args.dashboard}}
+    bench = Bench(scenario=scenario, record=bag, speed_up=speed_up, viewers=viewers)
+    if viewers:
+        _say('   dashboard: http://127.0.0.1:%d/' % args.dashboard)
     try:
         bench.start()
         bench.wait()
@@ -71,6 +76,8 @@ def _record(args, scenario, bag, what):
         bench.stop()
         raise SystemExit('gear-bench demo: bench run failed: %s' % exc)
     bench.stop()
+    for warning in bench.teardown_deadlines():
+        _say('   WARNING: %s' % warning)
     failures = bench.failures()
     if failures:
         raise SystemExit('gear-bench demo: bench run failed:\n  ' + '\n  '.join(failures))

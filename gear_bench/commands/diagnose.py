@@ -11,7 +11,7 @@ fix, ready for the next round.
 import json
 import sys
 
-from gear_bench.analysis_inputs import InputError, add_window_argument, check_output, load_inputs
+from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, add_window_argument, check_output, load_inputs
 from gear_model.diagnosis import FIT_WHEEL_REVOLUTIONS, diagnose
 from gear_model.parameters import ParameterError
 
@@ -27,6 +27,7 @@ def add_arguments(p):
     p.add_argument('--fit-wheel-revolutions', type=int, default=FIT_WHEEL_REVOLUTIONS,
                    metavar='N', help='wheel revolutions per condition used by the fits (default %(default)s)')
     add_window_argument(p)
+    add_effects_dir_argument(p)
 
 
 def _table(result):
@@ -63,7 +64,7 @@ def run(args):
     try:
         if args.write:
             check_output(args.write, '--write')
-        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window)
+        measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window, args.effects_dir)
         result = diagnose(measurement, model, chain, fit_wheel_revolutions=args.fit_wheel_revolutions)
     except (InputError, ParameterError) as exc:
         print('gear-bench diagnose: error: %s' % exc, file=sys.stderr)

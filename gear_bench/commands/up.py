@@ -26,6 +26,26 @@ def add_arguments(p):
                    help='also run the model node as a live predictor with this model YAML '
                         '(namespace <NS>_predictor; the analyzer publishes residual metrics)')
     p.add_argument('--log-dir', default=None, help='directory of the node logs (default: a new temp dir)')
+    p.add_argument('--dashboard', nargs='?', type=int, const=8080, default=None, metavar='PORT',
+                   help='also serve the live dashboard on http://127.0.0.1:PORT/ (default port 8080)')
+    p.add_argument('--foxglove', nargs='?', type=int, const=8765, default=None, metavar='PORT',
+                   help='also serve the bench topics to Foxglove on ws://127.0.0.1:PORT (default 8765)')
+    p.add_argument('--host', default='127.0.0.1',
+                   help='address the dashboard and Foxglove servers bind (default 127.0.0.1; docs/dashboard.md)')
+    p.add_argument('--allow-control', action='store_true',
+                   help='let the dashboard and Foxglove clients send drive/brake setpoints (interlocks apply)')
+    p.add_argument('--effects-dir', metavar='DIR', action='append', default=[],
+                   help='load the effect files (*.py) in DIR besides the catalogue, in the plant and the '
+                        'predictor (repeatable; docs/effects.md)')
+
+
+def viewers(args):
+    """The viewer processes ``--dashboard`` and ``--foxglove`` ask for, with their parameters."""
+    out = {}
+    for name, port in (('dashboard', args.dashboard), ('foxglove_bridge', args.foxglove)):
+        if port is not None:
+            out[name] = {'port': port, 'host': args.host, 'allow_control': bool(args.allow_control)}
+    return out
 
 
 def run(args):
@@ -36,7 +56,8 @@ def run(args):
         bench = Bench(scenario=args.scenario, duration_s=args.duration, record=args.record,
                       speed_up=args.speed_up, with_truth=args.with_truth, namespace=args.namespace,
                       nodes=args.nodes.split(',') if args.nodes else None, setpoints=args.setpoints,
-                      storage=args.storage, log_dir=args.log_dir, predictor=args.predictor)
+                      storage=args.storage, log_dir=args.log_dir, predictor=args.predictor,
+                      effects_dirs=args.effects_dir, viewers=viewers(args))
     except (BenchError, ValueError, FileNotFoundError) as exc:
         print('gear-bench up: %s' % exc, file=sys.stderr)
         return 2
@@ -66,6 +87,8 @@ def run(args):
         for topic, c in sorted(bench.recorder_counts().items()):
             print('  %-36s %7d messages, %d missing blocks%s' % (
                 topic, c['received'], c['missing_blocks'], ' (TRUTH)' if c['truth'] else ''))
+    for warning in bench.teardown_deadlines():
+        print('gear-bench up: WARNING: %s' % warning, file=sys.stderr)
     if error or failures:
         print('gear-bench up: FAILED: %s' % '\n  '.join(([error] if error else []) + failures), file=sys.stderr)
         return 1

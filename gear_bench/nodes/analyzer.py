@@ -44,10 +44,9 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from gear_bench.node_common import (OK, WARN, NodeParameterError, ParamSpec, build_physics,
+from gear_bench.node_common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.analysis import StreamingAnalyzer, dte_from_encoders
@@ -88,7 +87,7 @@ _STREAM_TOPICS = {'enc': 'daq/encoders', 'acc': 'daq/accel', 'torque': 'daq/torq
 _PAIRED = ('enc', 'acc', 'torque')
 
 
-class AnalyzerNode(Node):
+class AnalyzerNode(BenchNode):
     """Live analysis of the measured bench topics (encoder, accel and torque blocks paired by seq)."""
 
     def __init__(self):

@@ -14,10 +14,9 @@ mode), ``brake/setpoint_a`` (excitation current, current mode), the
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.node_common import (OK, WARN, NodeParameterError, ParamSpec, build_physics,
+from gear_bench.node_common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, load_program, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.actuators import BRAKE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake
@@ -53,7 +52,7 @@ PARAMETERS = (
 )
 
 
-class BrakeNode(Node):
+class BrakeNode(BenchNode):
     """Tension controller + powder brake: load setpoint in, wheel brake torque out."""
 
     def __init__(self):

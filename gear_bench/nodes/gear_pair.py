@@ -31,14 +31,14 @@ import traceback
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from gear_bench.node_common import (ERROR, OK, WARN, NodeParameterError, ParamSpec, build_physics,
+from gear_bench.node_common import (BenchNode, ERROR, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node,
                                     time_msg)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_model import effects
 from gear_model.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario, speed_reference_rad_s
 from gear_model.bench_plant import BenchPlant
 from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
@@ -51,6 +51,8 @@ PARAMETERS = (
     ParamSpec('scenario', 'config/scenarios/paper.yaml', 'plant mode: scenario YAML path'),
     ParamSpec('model', 'config/models/paper.yaml', 'predictor mode: model YAML path'),
     ParamSpec('measured_namespace', '/bench', 'predictor mode: namespace of daq/torque'),
+    ParamSpec('effects_dirs', '', 'directories of effect files (*.py) loaded besides the catalogue, '
+              'separated by ":" (docs/effects.md); empty = the catalogue only'),
     ParamSpec('sample_rate_hz', 50000, 'DAQ sample rate [Hz], must divide 1e9', min_value=1000,
               max_value=1_000_000),
     ParamSpec('block_samples', 500, 'samples per block [-]', min_value=1, max_value=100_000),
@@ -102,7 +104,7 @@ def _parse_gates(node, entries):
     return gates
 
 
-class GearPairNode(Node):
+class GearPairNode(BenchNode):
     """Plant (or predictor) integrator with block I/O and /clock."""
 
     def __init__(self):
@@ -116,6 +118,8 @@ class GearPairNode(Node):
         self.period_ns = 10**9 // p.sample_rate_hz
         self.block_ns = self.period_ns * p.block_samples
         self.n = p.block_samples
+        for directory in filter(None, p.effects_dirs.split(os.pathsep)):
+            build_physics(self, effects.load_dir, directory)
         if p.mode == 'plant':
             self.gates = _parse_gates(self, p.start_subscribers)
             scenario = build_physics(self, load_scenario,

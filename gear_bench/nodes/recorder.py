@@ -15,24 +15,18 @@ import importlib
 import json
 import os
 import re
-import signal
 import socket
 import sys
 
-import rclpy
-from rclpy.signals import SignalHandlerOptions
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from gear_bench import recording
-from gear_bench.node_common import (EXIT_PARAMETER_ERROR, NodeParameterError, ParamSpec, declare_parameters,
-                                   ignore_stop_signals)
+from gear_bench.node_common import BenchNode, NodeParameterError, ParamSpec, declare_parameters, run_node
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _SEQ = re.compile(rb'\|seq=(\d+)')
@@ -94,7 +88,7 @@ class TopicRecord:
         self.last_seq = seq
 
 
-class Recorder(Node):
+class Recorder(BenchNode):
     """Raw rosbag2 recorder of the bench namespace."""
 
     def __init__(self):
@@ -248,28 +242,8 @@ class Recorder(Node):
 
 def main(args=None):
     """Record until SIGINT/SIGTERM, then close the bag (signals only set a flag,
-    so a write is never interrupted half-way)."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: stop.append(signum))
-    try:
-        node = Recorder()
-    except NodeParameterError as exc:
-        print('[ERROR] %s' % exc, file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return EXIT_PARAMETER_ERROR
-    executor = EventsExecutor()
-    executor.add_node(node)
-    try:
-        while not stop:
-            executor.spin_once(timeout_sec=0.2)
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-        ignore_stop_signals()
-    return 0
+    so a write is never interrupted half-way; run_node)."""
+    return run_node(Recorder, args)
 
 
 if __name__ == '__main__':

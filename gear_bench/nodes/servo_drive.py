@@ -18,10 +18,9 @@ program. Refused setpoints are logged with the reason and flagged in the status.
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.node_common import (ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
+from gear_bench.node_common import (BenchNode, ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
                                     diagnostic_array, load_program, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
@@ -57,7 +56,7 @@ PARAMETERS = (
 )
 
 
-class ServoDriveNode(Node):
+class ServoDriveNode(BenchNode):
     """PLC + servo drive: speed setpoint in, pinion torque command out."""
 
     def __init__(self):

@@ -14,10 +14,21 @@ import numpy as np
 
 from gear_model.parameters import ParameterError
 
-__all__ = ['EffectParameter', 'Effect', 'ENTRY_KINDS']
+__all__ = ['EffectParameter', 'Effect', 'ENTRY_KINDS', 'LOAD_SCALINGS', 'SIGNATURE_KINDS', 'unit_suffix',
+           'contract_problems']
 
 #: Ways an effect can enter the model.
 ENTRY_KINDS = ('stiffness', 'excitation', 'force', 'dof', 'backlash')
+#: How an effect's signature scales with the transmitted load.
+LOAD_SCALINGS = ('none', 'linear', 'inverse', 'sublinear', 'superlinear')
+#: First element of a ``signature_orders`` entry -> what the rest of the entry is.
+SIGNATURE_KINDS = {
+    'pinion_order': 'a multiple n >= 1 of the pinion speed',
+    'wheel_order': 'a multiple n >= 1 of the wheel speed',
+    'mesh_order': 'a mesh harmonic k >= 0 (0 = the mean)',
+    'mesh_sideband': "a shaft ('pinion' or 'wheel') and a multiple n >= 1: fm*k +- n*f_shaft",
+    'resonance': 'the name of the mode, e.g. input_shaft',
+}
 
 
 @dataclass(frozen=True)
@@ -181,10 +192,105 @@ class Effect:
             'equations': list(cls.equations),
             'parameters': {k: {'unit': p.unit, 'default': p.default, 'range': [p.low, p.high],
                                'description': p.description, 'integer': p.integer,
-                               'max_length': p.max_length}
+                               'max_length': p.max_length,
+                               'search': None if p.search is None else list(p.search)}
                            for k, p in cls.parameters.items()},
             'signature': cls.signature,
             'signature_orders': [list(o) for o in cls.signature_orders],
             'load_scaling': cls.load_scaling,
             'physics': (cls.__doc__ or '').strip(),
         }
+
+
+def unit_suffix(unit):
+    """Suffix a parameter name carries for ``unit``: ``'N m/rad'`` -> ``'_n_m_per_rad'`` (``''`` for ``'-'``)."""
+    if unit == '-':
+        return ''
+    return '_' + '_'.join(unit.lower().replace('^', '').replace('/', ' per ').split())
+
+
+def _signature_problem(entry):
+    if not isinstance(entry, tuple) or not entry or entry[0] not in SIGNATURE_KINDS:
+        return 'signature_orders entry %r: a tuple whose first element is one of %s' % (
+            entry, ', '.join(SIGNATURE_KINDS))
+    kind, rest = entry[0], entry[1:]
+    if kind in ('pinion_order', 'wheel_order', 'mesh_order'):
+        low = 0 if kind == 'mesh_order' else 1
+        if len(rest) != 1 or isinstance(rest[0], bool) or not isinstance(rest[0], int) or rest[0] < low:
+            return 'signature_orders entry %r: (%r, n) with n %s' % (entry, kind, SIGNATURE_KINDS[kind])
+    elif kind == 'mesh_sideband':
+        if len(rest) != 2 or rest[0] not in ('pinion', 'wheel') or not isinstance(rest[1], int) or rest[1] < 1:
+            return 'signature_orders entry %r: (%r, shaft, n) with %s' % (entry, kind, SIGNATURE_KINDS[kind])
+    elif len(rest) != 1 or not isinstance(rest[0], str):
+        return 'signature_orders entry %r: (%r, name) with %s' % (entry, kind, SIGNATURE_KINDS[kind])
+    return None
+
+
+def contract_problems(cls, catalogue=False):
+    """What ``cls`` breaks of the Effect contract (empty list: none).
+
+    The contract: a non-empty identifier ``name``; parameters declared as
+    EffectParameter with the unit as the name's suffix (``unit_suffix``), a
+    default inside the valid range and a search range inside it; at least one
+    equation or literature reference; ``enters`` in ENTRY_KINDS;
+    a ``signature`` in words and machine-readable ``signature_orders``
+    (SIGNATURE_KINDS); ``load_scaling`` in LOAD_SCALINGS; its own ``apply``.
+    ``mesh_switch`` (a keyword of the stiffness builder) is the catalogue's
+    only: an effect from outside changes the PlantSpec through ``apply``.
+    """
+    if not (isinstance(cls, type) and issubclass(cls, Effect)):
+        return ['%r is not a subclass of gear_model.effects.Effect' % (cls,)]
+    problems = []
+    if not isinstance(cls.name, str) or not cls.name.isidentifier() or cls.name != cls.name.lower():
+        problems.append('name %r: a lower-case Python identifier, e.g. wheel_ovality' % (cls.name,))
+    if not isinstance(cls.parameters, dict):
+        problems.append('parameters: a dict {name_with_unit_suffix: EffectParameter(...)}')
+    else:
+        for key, decl in cls.parameters.items():
+            if not isinstance(decl, EffectParameter):
+                problems.append('parameter %r: an EffectParameter(unit, default, low, high, description)' % key)
+                continue
+            suffix = unit_suffix(decl.unit) if isinstance(decl.unit, str) else None
+            if suffix is None or not str(key).endswith(suffix):
+                problems.append('parameter %r: its name must end in %r for unit %r (SI units in every name)'
+                                % (key, suffix, decl.unit))
+            if not (isinstance(decl.low, numbers.Real) and isinstance(decl.high, numbers.Real)
+                    and decl.low <= decl.high):
+                problems.append('parameter %r: low <= high, got [%r, %r]' % (key, decl.low, decl.high))
+                continue
+            if decl.default is not None:
+                try:
+                    decl.validate(key, decl.default)
+                except ParameterError as exc:
+                    problems.append('parameter %r: default %r outside its declaration (%s)'
+                                    % (key, decl.default, exc.valid))
+            if decl.search is not None:
+                ok = (isinstance(decl.search, tuple) and len(decl.search) == 2
+                      and all(isinstance(v, numbers.Real) for v in decl.search)
+                      and decl.low <= decl.search[0] < decl.search[1] <= decl.high)
+                if not ok:
+                    problems.append('parameter %r: search %r must be (low, high) inside [%g, %g]'
+                                    % (key, decl.search, decl.low, decl.high))
+    if not (isinstance(cls.equations, tuple) and cls.equations and all(isinstance(e, str) for e in cls.equations)):
+        problems.append('equations: a non-empty tuple of paper equations or literature references')
+    if cls.enters not in ENTRY_KINDS:
+        problems.append('enters %r: one of %s' % (cls.enters, ', '.join(ENTRY_KINDS)))
+    if not isinstance(cls.signature, str) or not cls.signature.strip():
+        problems.append('signature: the trace the effect leaves in measurements, in words')
+    if not isinstance(cls.signature_orders, tuple) or not cls.signature_orders:
+        problems.append('signature_orders: a non-empty tuple, e.g. ((\'wheel_order\', 2),)')
+    else:
+        problems.extend(p for p in map(_signature_problem, cls.signature_orders) if p)
+    if cls.load_scaling not in LOAD_SCALINGS:
+        problems.append('load_scaling %r: one of %s' % (cls.load_scaling, ', '.join(LOAD_SCALINGS)))
+    if not catalogue:
+        if cls.mesh_switch is not None:
+            problems.append('mesh_switch %r: only catalogue effects switch the stiffness builder; '
+                            'change spec.pair_stiffness_n_m in apply() instead' % (cls.mesh_switch,))
+        if cls.paper:
+            problems.append('paper = True: only the paper\'s own effects (the catalogue) are paper effects')
+    if cls.apply is Effect.apply and cls.mesh_switch is None:
+        problems.append('apply(self, spec): not implemented (write the effect into the spec)')
+    if not isinstance(cls.requires, tuple) or not all(isinstance(r, str) for r in cls.requires):
+        problems.append('requires: a tuple of effect names')
+    return problems

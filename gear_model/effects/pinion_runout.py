@@ -42,7 +42,7 @@ class PinionRunout(Effect):
         if ecc > 0.0:
             alpha_w = spec.geometry.working_pressure_angle_rad
             spec.add_transmission_error('pinion', 1.0, ecc, phase, ecc, phase - 2.0 * alpha_w,
-                                        source=self.name, shifts_contact=True)
+                                        shifts_contact=True)
 
 
 EFFECT = PinionRunout

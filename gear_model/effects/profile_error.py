@@ -40,8 +40,7 @@ class ProfileError(Effect):
         for k, (amp, phase) in enumerate(zip(self.params['amplitudes_m'],
                                              self.params['phases_rad']), start=1):
             if amp > 0.0:
-                spec.add_transmission_error('pinion', k * spec.geometry.z1, amp, phase,
-                                            source='{}[{}]'.format(self.name, k))
+                spec.add_transmission_error('pinion', k * spec.geometry.z1, amp, phase)
 
 
 EFFECT = ProfileError

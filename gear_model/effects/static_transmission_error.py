@@ -34,7 +34,7 @@ class StaticTransmissionError(Effect):
             amplitude = spec.params.static_transmission_error_m
         if amplitude > 0.0:
             spec.add_transmission_error('pinion', spec.geometry.z1, amplitude,
-                                        self.params['phase_rad'], source=self.name)
+                                        self.params['phase_rad'])
 
 
 EFFECT = StaticTransmissionError
