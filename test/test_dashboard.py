@@ -12,6 +12,7 @@ import asyncio
 import http.client
 import json
 import os
+import signal
 import socket
 import struct
 import subprocess
@@ -127,7 +128,15 @@ def live(tmp_path_factory):
     yield {'ports': ports, 'browser': browser, 'out': out, 'proc': proc}
     browser.close()
     proc.terminate()
-    proc.communicate(timeout=60)
+    try:
+        proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:    # its 600 s bench must not run on into the next modules
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(1.0)
+        proc.kill()
+        out = proc.communicate(timeout=30)[0]
+        pytest.fail('gear-bench up still running 60 s after SIGTERM; killed; its output (with its '
+                    'stacks):\n%s' % out[-6000:])
 
 
 def _listening(port):

@@ -68,8 +68,25 @@ class Up:
         return {t: c['received'] for t, c in side['topics'].items()}
 
     def finish(self, timeout_s=60.0):
-        out, err = self.proc.communicate(timeout=timeout_s)
+        """(exit code, stdout, stderr) once it has ended; one still running after ``timeout_s``
+        fails the test with its threads' stacks (SIGUSR1) and is killed, so that its bench does
+        not run on into the next tests (its nodes get SIGTERM when it dies)."""
+        try:
+            out, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            out, err = kill_with_stacks(self.proc)
+            raise AssertionError('gear-bench up still running %g s after its stop; killed; stderr (with '
+                                 'its stacks):\n%s\nstdout:\n%s' % (timeout_s, err[-6000:], out[-2000:]))
         return self.proc.returncode, out, err
+
+
+def kill_with_stacks(proc):
+    """SIGUSR1 (faulthandler: every thread's stack to stderr), then SIGKILL; (stdout, stderr)."""
+    proc.send_signal(signal.SIGUSR1)
+    time.sleep(1.0)
+    proc.kill()
+    out, err = proc.communicate(timeout=30)
+    return out or '', err or ''
 
 
 def blocks_in_bag(bag, topics=tuple('/bench/' + t for t in MEASURED)):

@@ -1,4 +1,9 @@
-"""`gear-bench up`: start the whole bench suite as separate processes and stop it cleanly."""
+"""`gear-bench up`: start the whole bench suite as separate processes and stop it cleanly.
+
+SIGUSR1 prints the stack of every thread of the launcher to stderr (faulthandler,
+like the nodes): for a launcher that does not answer Ctrl-C (docs/reliability.md).
+"""
+import faulthandler
 import signal
 import sys
 
@@ -67,6 +72,7 @@ def run(args):
         args.scenario, bench.scenario.description, bench.duration_s, mode, bench.namespace, bench.log_dir),
         flush=True)
     signal.signal(signal.SIGTERM, on_signal)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     error = None
     try:
         bench.start()
