@@ -374,11 +374,13 @@ def run_node(node_class, args=None):
     # `kill -USR1 <pid>`: every thread's Python stack on stderr, even with the main thread in C++ (a hang)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node = half_built = None
     code = 0
     executor = EventsExecutor()
     try:
-        node = node_class()
+        half_built = node_class.__new__(node_class)
+        half_built.__init__()
+        node, half_built = half_built, None
         executor.add_node(node)
         if hasattr(node, 'start'):
             node.start()
@@ -392,6 +394,8 @@ def run_node(node_class, args=None):
         if node is not None and hasattr(node, 'close'):
             node.close()
         ignore_stop_signals()
+        if half_built is not None:
+            _destroy_half_built(half_built)
         _teardown(executor, node)
     # skip Python's finalization: rclpy's handles are gone, nothing is left to flush (close() did)
     sys.stdout.flush()
@@ -407,6 +411,20 @@ TEARDOWN_DEADLINE_S = 5
 #: How a process whose rclpy teardown passed its deadline ends (exit status -14): SIGALRM, whose
 #: default action needs no GIL (the blocked call holds it) and which nothing else sends a node.
 TEARDOWN_DEADLINE_SIGNAL = signal.SIGALRM
+
+
+def _destroy_half_built(node):
+    """Destroy a node whose constructor raised (a refused parameter), before the context goes.
+
+    Left to the garbage collector (when the exception is dropped) its rcl
+    handles went in no set order: a node exiting on a parameter error once
+    ended with SIGSEGV there instead of its exit code (docs/reliability.md).
+    """
+    try:
+        node.handle
+    except AttributeError:      # rclpy's Node.__init__ did not get as far as creating the node
+        return
+    node.destroy_node()
 
 
 def _teardown(executor, node):

@@ -33,12 +33,13 @@ MEASURED = ('daq/encoders', 'daq/torque', 'daq/accel', 'drive/block', 'brake/blo
 class Up:
     """`gear-bench up` in its own process, as a user runs it."""
 
-    def __init__(self, tmp_path, *args, name='up'):
+    def __init__(self, tmp_path, *args, name='up', sigint_ignored=False):
         self.bag = str(tmp_path / (name + '_bag'))
         self.log_dir = str(tmp_path / (name + '_logs'))
         self.proc = subprocess.Popen(
             [sys.executable, '-m', 'gear_bench.cli', 'up', '--log-dir', self.log_dir] + list(args),
-            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None)
         self.pids = {}
 
     def wait_started(self, timeout_s=120.0):
@@ -103,6 +104,19 @@ def seqs_in_bag(bag):
     for topic, seq, _ in blocks_in_bag(bag):
         out.setdefault(topic, []).append(seq)
     return out
+
+
+def test_up_started_with_sigint_ignored_still_stops_cleanly_on_sigint(tmp_path):
+    """A background job of a script (`gear-bench up ... &`, nohup) inherits SIGINT ignored, and
+    Python then sets no KeyboardInterrupt handler: `kill -INT` must stop the bench all the same
+    (a suite run started that way once had this launcher run on into the next tests)."""
+    up = Up(tmp_path, '--duration', 'inf', '--record', str(tmp_path / 'up_bag'), sigint_ignored=True)
+    up.wait_started()
+    up.wait_recorded(100)
+    up.proc.send_signal(signal.SIGINT)
+    rc, out, err = up.finish()
+    assert rc == 0, out + err
+    assert 'interrupted, stopping' in out and 'stopped cleanly' in out, out
 
 
 # ----------------------------------------------------------------------------- a node killed with -9

@@ -1,7 +1,8 @@
 """`gear-bench up`: start the whole bench suite as separate processes and stop it cleanly.
 
-SIGUSR1 prints the stack of every thread of the launcher to stderr (faulthandler,
-like the nodes): for a launcher that does not answer Ctrl-C (docs/reliability.md).
+SIGINT and SIGTERM stop it (also when it was started with SIGINT ignored, as a
+background job of a script is); SIGUSR1 prints the stack of every thread of the
+launcher to stderr (faulthandler, like the nodes; docs/reliability.md).
 """
 import faulthandler
 import signal
@@ -71,7 +72,10 @@ def run(args):
     print('gear-bench up: scenario %s (%s), %g s bench time, %s, namespace %s, logs in %s' % (
         args.scenario, bench.scenario.description, bench.duration_s, mode, bench.namespace, bench.log_dir),
         flush=True)
-    signal.signal(signal.SIGTERM, on_signal)
+    # SIGINT explicitly too: started in the background by a script (`cmd &`, nohup) the process
+    # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler of its own
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     error = None
     try:
