@@ -24,18 +24,13 @@ import tempfile
 import threading
 import time
 
-import rclpy
 import yaml
-from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
 import gear_bench
-from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode
+from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, SideNode
 from gear_bench import recording
 from gear_bench.nodes.analyzer import PLOT_METRICS
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
@@ -167,10 +162,8 @@ class Sequencer:
         self.publisher_counts = {}      # identity topic -> publishers seen at the last tick
         self._block_period_ns = block_period_ns
         self._plant_start_ns = None
-        self._context = Context()
-        rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = BenchNode('sequencer', namespace=namespace, context=self._context,
-                         parameter_overrides=[Parameter('use_sim_time', value=lockstep)])
+        self._side = SideNode('sequencer', namespace, parameter_overrides=[Parameter('use_sim_time', value=lockstep)])
+        self.node = self._side.node      # EventsExecutor: it takes every /clock, the cheap executor
         self._pubs = None
         if publish_setpoints:
             self._pubs = tuple(self.node.create_publisher(Float64, t, DEFAULT_QOS) for t in SETPOINT_TOPICS)
@@ -181,17 +174,7 @@ class Sequencer:
             self.node.create_subscription(DiagnosticArray, predictor_namespace + '/gear_pair/status',
                                           self._on_predictor_status, DEFAULT_QOS)
         self.node.create_timer(period_s, self._tick)
-        self._executor = EventsExecutor(context=self._context)    # takes every /clock: the cheap executor
-        self._executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name='sequencer', daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        try:
-            while self._context.ok():
-                self._executor.spin_once(timeout_sec=0.1)
-        except ExternalShutdownException:
-            pass
+        self._side.start()
 
     def _on_block(self, msg):
         if self._plant_start_ns is None:   # real time: block k starts at wall time start + k * period
@@ -235,9 +218,7 @@ class Sequencer:
             self.done.set()
 
     def close(self):
-        rclpy.try_shutdown(context=self._context)
-        self._thread.join(timeout=5)
-        self.node.destroy_node()
+        self._side.close()
 
 
 class Bench:

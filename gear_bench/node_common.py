@@ -38,7 +38,9 @@ import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.context import Context
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -336,6 +338,45 @@ class BenchNode(Node):
     def create_subscription(self, *args, **kwargs):
         kwargs.setdefault('event_callbacks', SubscriptionEventCallbacks(use_default_callbacks=False))
         return super().create_subscription(*args, **kwargs)
+
+
+class SideNode:
+    """A :class:`BenchNode` in its own context, spun in its own thread, for a process that is
+    not a node itself (the launcher's sequencer, the benchmark's monitor).
+
+    :meth:`close` stops the spinning before it shuts the context down: shutting
+    a context down destroys its nodes, and a timer or subscription callback still
+    running in the spin thread then fails on the destroyed node (seen in CI,
+    2026-12-20: ``InvalidHandle`` in the sequencer's timer).
+    """
+
+    def __init__(self, name, namespace, executor_class=EventsExecutor, **node_kwargs):
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = BenchNode(name, namespace=namespace, context=self.context, **node_kwargs)
+        self._executor = executor_class(context=self.context)
+        self._executor.add_node(self.node)
+        self._stopping = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=name, daemon=True)
+
+    def start(self):
+        """Start spinning (after the node's publishers, subscriptions and timers are made)."""
+        self._thread.start()
+
+    def _spin(self):
+        try:
+            while not self._stopping.is_set() and self.context.ok():
+                self._executor.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
+            pass
+
+    def close(self, join_timeout_s=5.0):
+        """Stop spinning (the callback in progress ends), then destroy the node and the context."""
+        self._stopping.set()
+        if self._thread.is_alive():
+            self._thread.join(join_timeout_s)
+        rclpy.try_shutdown(context=self.context)    # destroys self.node
+        self._thread.join(join_timeout_s)
 
 
 def run_node(node_class, args=None):

@@ -120,8 +120,15 @@ def run_analyzer(duration_s, pace, base_ns=None, transit=in_order, extra=()):
     return received, rms_topic, spectra, proc.returncode, err
 
 
+def metric_updates(received):
+    """The metric updates among ``received`` (analysis/metrics also carries the stale-input reports
+    of a real-time run, which a loaded machine may cause by delaying one of the feeder's streams)."""
+    return [(t, m) for t, m in received if not any(kv.key == 'stale_inputs' for kv in m.status[0].values)]
+
+
 def test_live_metrics_rate_latency_and_values():
     received, rms_topic, spectra, code, err = run_analyzer(3.0, pace=1.0)
+    received = metric_updates(received)
     assert exited_cleanly('analyzer', code, err), err
     assert 'Traceback' not in err
     # 3 s of blocks every 25 blocks: 12 updates at 4 Hz (>= 2 Hz required)
@@ -165,7 +172,7 @@ def test_metrics_depend_on_the_data_only_not_on_the_pace():
         received, _, _, code, err = run_analyzer(2.0, pace, base_ns=10**12, extra=('min_update_interval_s:=0.0',))
         assert exited_cleanly('analyzer', code, err), err
         out = {}
-        for _, msg in received:
+        for _, msg in metric_updates(received):
             kv = {k.key: k.value for k in msg.status[0].values}
             out[kv['newest_sample_ns']] = {k: v for k, v in kv.items() if k not in ('latency_s', 'skipped_updates')}
         return out

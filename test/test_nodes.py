@@ -12,6 +12,7 @@ import os
 import signal as os_signal
 import subprocess
 import sys
+import threading
 import time
 import warnings
 
@@ -26,7 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode
+from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode, SideNode
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
 from gear_model.bench_plant import BenchPlant
@@ -290,6 +291,29 @@ def test_a_teardown_blocked_with_the_gil_held_ends_at_its_deadline_with_the_stac
     assert proc.returncode == -TEARDOWN_DEADLINE_SIGNAL, (proc.returncode, err)
     assert TEARDOWN_DEADLINE_S <= elapsed < TEARDOWN_DEADLINE_S + 5, elapsed
     assert 'Timeout' in err and 'in destroy_node' in err and 'in _teardown' in err, err
+
+
+def test_side_node_close_lets_the_callback_in_progress_end_on_a_live_node():
+    """close() while a timer callback runs: the callback ends on a live node, the thread ends.
+    (Shutting the context down first destroyed the node under the launcher sequencer's timer:
+    InvalidHandle in CI, 2026-12-20.)"""
+    side = SideNode('side_node_test', '/side_node_test')
+    entered, outcome = threading.Event(), []
+
+    def tick():
+        entered.set()
+        time.sleep(0.3)
+        try:
+            outcome.append(side.node.get_namespace())
+        except Exception as exc:     # noqa: BLE001 - the failure this test is about
+            outcome.append(exc)
+
+    side.node.create_timer(0.05, tick)
+    side.start()
+    assert entered.wait(20)
+    side.close()
+    assert outcome and all(o == '/side_node_test' for o in outcome), outcome
+    assert not side.context.ok()
 
 
 def test_gear_pair_status_is_ok_through_a_healthy_lockstep_run(run):

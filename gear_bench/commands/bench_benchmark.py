@@ -31,19 +31,18 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 
 import gear_bench
-from gear_bench.node_common import BenchNode
+from gear_bench.node_common import BenchNode, SideNode
 from gear_bench import recording
 from gear_bench.launcher import BLOCK_TOPICS, Bench, BenchError
 from gear_bench.ros_io import BLOCK_QOS, block_to_msg
@@ -93,25 +92,14 @@ class Monitor:
     """
 
     def __init__(self, namespace):
-        self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = BenchNode('bench_benchmark', namespace=namespace, context=self.context)
+        self._side = SideNode('bench_benchmark', namespace, executor_class=SingleThreadedExecutor)
+        self.node = self._side.node
         self.status = {}
         self.bench_time_samples = []       # (wall monotonic [s], gear_pair bench time [s])
         for topic in STATUS_TOPICS:
             self.node.create_subscription(DiagnosticArray, topic,
                                           lambda m, t=topic: self._on_status(t, m), 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self):
-        try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.1)
-        except ExternalShutdownException:
-            pass
+        self._side.start()
 
     def _on_status(self, topic, msg):
         self.status[topic] = msg
@@ -138,9 +126,7 @@ class Monitor:
         return (s[-1][1] - s[0][1]) / (s[-1][0] - s[0][0])
 
     def close(self):
-        rclpy.try_shutdown(context=self.context)
-        self.thread.join(timeout=5)
-        self.node.destroy_node()
+        self._side.close()
 
 
 def _drops(bench):
