@@ -26,6 +26,7 @@ shutdown included.
 import faulthandler
 import math
 import os
+import re
 import signal
 import sys
 import threading
@@ -41,6 +42,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.context import Context
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -414,7 +416,11 @@ def run_node(node_class, args=None):
         signal.signal(sig, lambda *_: stop.set())
     # `kill -USR1 <pid>`: every thread's Python stack on stderr, even with the main thread in C++ (a hang)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:     # a malformed --ros-args (rcl parses it here)
+        print('[ERROR] %s: %s' % (node_class.__name__, ros_arguments_error(exc)), file=sys.stderr, flush=True)
+        os._exit(EXIT_PARAMETER_ERROR)
     node = half_built = None
     code = 0
     executor = EventsExecutor()
@@ -435,9 +441,7 @@ def run_node(node_class, args=None):
         if node is not None and hasattr(node, 'close'):
             node.close()
         ignore_stop_signals()
-        if half_built is not None:
-            _destroy_half_built(half_built)
-        _teardown(executor, node)
+        _teardown(executor, node, half_built)
     # skip Python's finalization: rclpy's handles are gone, nothing is left to flush (close() did)
     sys.stdout.flush()
     sys.stderr.flush()
@@ -468,8 +472,17 @@ def _destroy_half_built(node):
     node.destroy_node()
 
 
-def _teardown(executor, node):
-    """Destroy the node, the executor and the context, with a deadline that needs no GIL.
+def ros_arguments_error(exc):
+    """One-line text for the RCLError rcl raises on a malformed ``--ros-args`` (no C source lines)."""
+    text = str(exc).replace('failed to initialize rcl: ', '')
+    text = re.sub(r', at /\S+:\d+', '', text)
+    return ('the ROS arguments were refused: %s; the syntax is --ros-args -p name:=value '
+            '-r __ns:=/namespace --params-file FILE' % text)
+
+
+def _teardown(executor, node, half_built=None):
+    """Destroy the node (or the ``half_built`` one whose constructor raised), the executor and
+    the context, with a deadline that needs no GIL.
 
     Fast DDS was seen to block for good while deleting a DataWriter or a QoS
     event of a node stopping with its peers (docs/reliability.md); the call
@@ -484,6 +497,8 @@ def _teardown(executor, node):
     if node is not None:
         executor.remove_node(node)
         node.destroy_node()
+    if half_built is not None:
+        _destroy_half_built(half_built)
     executor.shutdown()
     rclpy.try_shutdown()
     rclpy.get_default_context().destroy()

@@ -266,6 +266,16 @@ def test_every_node_exits_cleanly_on_sigint_and_sigterm(run):
         assert 'Traceback' not in log, '%s:\n%s' % (name, log)
 
 
+@pytest.mark.parametrize('ros_args, named', [(['-p', 'drive_scale'], "'-p drive_scale'"),
+                                              (['--params-file', '/no/such/params.yaml'], '--params-file /no/such/params.yaml')])
+def test_malformed_ros_arguments_end_the_node_with_one_line_naming_them(ros_args, named):
+    proc = subprocess.run([sys.executable, '-m', 'gear_bench.nodes.brake', '--ros-args'] + ros_args,
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert 'Traceback' not in proc.stderr and named in proc.stderr, proc.stderr
+    assert '-p name:=value' in proc.stderr and '/project/src' not in proc.stderr, proc.stderr
+
+
 # a node whose destroy_node blocks in C with the GIL held, as Fast DDS was seen to (PyDLL keeps the GIL)
 BLOCKED_TEARDOWN = """
 import ctypes, sys, threading
