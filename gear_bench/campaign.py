@@ -39,7 +39,8 @@ __all__ = ['analyse_bag', 'bag_digest', 'model_digest', 'bag_start_time_s', 'Cam
 COLUMNS = ('bag', 'bag_index', 'bag_sha256', 'model_sha256', 'bag_start_time_utc', 'bag_time_s', 'condition',
            'pinion_speed_rpm', 'input_torque_nm', 'status', 'verdict', 'effect', 'delta_bic',
            'dte_rms_error_m', 'dte_rms_error_after_m', 'dte_floor_m', 'accel_rms_error_m_s2',
-           'residual_to_floor_ratio', 'pom_modulus_scale', 'damping_ratio', 'warnings', 'reason', 'wall_s')
+           'residual_to_floor_ratio', 'pom_modulus_scale', 'pom_modulus_scale_sd', 'damping_ratio', 'damping_ratio_sd',
+           'warnings', 'reason', 'wall_s')
 
 
 def _sha256_files(paths):
@@ -116,7 +117,10 @@ def analyse_bag(bag, model_path, effects_dirs=()):
                'dte_floor_m': row['dte_floor_m'], 'accel_rms_error_m_s2': cond.metrics['accel_rms_error_m_s2'],
                'residual_to_floor_ratio': row['residual_to_floor_ratio'],
                'pom_modulus_scale': None if best is None else best.nuisance.get('pom_modulus_scale'),
+               'pom_modulus_scale_sd': None if best is None else best.nuisance_uncertainty.get('pom_modulus_scale'),
                'damping_ratio': None if best is None else best.nuisance.get('gear_pair.damping_ratio'),
+               'damping_ratio_sd': None if best is None
+               else best.nuisance_uncertainty.get('gear_pair.damping_ratio'),
                'warnings': ' | '.join(result.warnings)}
         if best is not None:
             out['best'] = best.name

@@ -99,6 +99,7 @@ class Candidate:
     parameters: dict
     uncertainty: dict
     nuisance: dict
+    nuisance_uncertainty: dict
     error_before: dict
     error_after: dict
     explained_fraction: float
@@ -119,6 +120,7 @@ class Candidate:
             'kind': self.kind, 'effect': self.name,
             'parameters': _json_floats(self.parameters), 'uncertainty': _json_floats(self.uncertainty),
             'nuisance': _json_floats(self.nuisance),
+            'nuisance_uncertainty': _json_floats(self.nuisance_uncertainty),
             'error_before': _json_floats(self.error_before),
             'error_after': None if self.error_after is None else _json_floats(self.error_after),
             'refined': self.refined, 'explained_fraction': round(float(self.explained_fraction), 4),
@@ -461,9 +463,11 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
         own = {p.name: values[p.name] for p in hypothesis.free}
         nuisance = {p.name: values.get(p.name, null_values[p.name]) for p in problem.nuisance}
         nuisance['mesh_phase_rad'] = mesh_phase     # the candidate's own: an effect at the mesh orders moves it
+        nuisance_sd = {p.name: uncertainty.get(p.name) for p in problem.nuisance}
         candidates.append(Candidate(
             kind=hypothesis.kind, name=hypothesis.name, parameters=_reported(hypothesis, own),
             uncertainty={p.name: uncertainty.get(p.name) for p in hypothesis.free}, nuisance=nuisance,
+            nuisance_uncertainty=nuisance_sd,
             error_before=before, error_after=after, explained_fraction=explained, delta_bic=delta_bic,
             n_parameters=k, evidence='', eligible=eligible, n_replays=n_rep, model=fitted))
     candidates.sort(key=lambda c: (not c.refined, -c.delta_bic))

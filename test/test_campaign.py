@@ -64,6 +64,8 @@ def test_local_cluster_campaign_recovers_the_growing_crack_within_its_uncertaint
     assert trend['x'] == 'bag_index' and abs(trend['slope'] - true_slope) < 3 * trend['slope_se'], trend
     # the softening POM: the fitted modulus falls (the crack's loss trades against it: docs/campaign.md)
     assert trends['pom_modulus_scale']['slope'] < -2 * trends['pom_modulus_scale']['slope_se']
+    sd = frame['pom_modulus_scale_sd'].astype(float)
+    assert ((sd > 0) & (sd < 0.05)).all(), list(sd)           # the nuisance's 1 sigma of the joint fit
     for name in ('summary.md', 'summary.html', 'trend_best_tooth_defect_stiffness_loss.png'):
         assert (endurance['out'] / name).stat().st_size > 500, name
     assert 'ETA' in endurance['stdout'] and '%d/%d bags' % (N_BAGS, N_BAGS) in endurance['stdout']
