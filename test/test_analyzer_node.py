@@ -13,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
+from gear_bench.node_common import EXIT_PARAMETER_ERROR  # noqa: E402
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg  # noqa: E402
 from test_nodes import exited_cleanly  # noqa: E402
 
@@ -45,7 +46,7 @@ def start_analyzer(*params):
 def test_bad_parameter_fails_at_start_naming_it():
     proc = start_analyzer('publish_period_blocks:=0')
     _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 2
+    assert exited_cleanly('analyzer', proc.returncode, err, EXIT_PARAMETER_ERROR), (proc.returncode, err)
     assert "parameter 'publish_period_blocks' = 0" in err and 'Traceback' not in err
 
 

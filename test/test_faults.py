@@ -24,7 +24,7 @@ from gear_bench.commands import bag_recover
 from gear_bench.launcher import SUITE
 from gear_bench.ros_io import DEFAULT_QOS
 from gear_model.blocks import parse_sample_label
-from test_nodes import Collector, Procs, context, status_values  # noqa: F401 (context: a fixture)
+from test_nodes import Collector, Procs, context, exited_cleanly, status_values  # noqa: F401 (context: a fixture)
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MEASURED = ('daq/encoders', 'daq/torque', 'daq/accel', 'drive/block', 'brake/block')
@@ -229,7 +229,7 @@ def test_bad_setpoints_are_refused_and_the_watchdog_ramps_the_loaded_drive_down(
     finally:
         exits = procs.stop(lambda name: signal.SIGTERM)
         collector.close()
-    assert all(code == 0 for code, _ in exits.values()), exits
+    assert all(exited_cleanly(n, code, log) for n, (code, log) in exits.items()), exits
     drive = collector.status['drive/status']
     brake = collector.status['brake/status']
     drive_msgs = [m.status[0].message for m in drive]
@@ -285,7 +285,7 @@ def test_without_drive_commands_the_real_time_plant_coasts_against_the_brake_and
     finally:
         exits = procs.stop(lambda name: signal.SIGTERM)
         collector.close()
-    assert all(code == 0 for code, _ in exits.values()), exits
+    assert all(exited_cleanly(n, code, log) for n, (code, log) in exits.items()), exits
     # the drive's loss is an ERROR naming it; on a loaded machine the brake's commands were once
     # late for 1 s at the same moment, and the same message named that too (brake released)
     errors = [m.status[0].message for m in collector.status['gear_pair/status']

@@ -27,7 +27,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode, SideNode
+from gear_bench.node_common import (EXIT_PARAMETER_ERROR, TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode,
+                                    SideNode)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
 from gear_model.bench_plant import BenchPlant
@@ -103,19 +104,21 @@ class Procs:
         return result
 
 
-def exited_cleanly(name, code, log):
-    """True for exit code 0; also for a node ended by its rclpy teardown deadline, with a warning.
+def exited_cleanly(name, code, log, expected=0):
+    """True for exit code ``expected`` (0: a clean stop; EXIT_PARAMETER_ERROR: refused parameters);
+    also for a node ended by its rclpy teardown deadline, with a warning.
 
     That deadline (node_common.TEARDOWN_DEADLINE_S) ends a node whose Fast DDS
-    teardown blocked after ``close()`` had flushed everything; its log holds
-    the stacks, which must show the teardown. The warning shows in pytest's
-    summary, so each occurrence is counted (docs/reliability.md).
+    teardown blocked after ``close()`` had flushed everything (or after a
+    refused parameter had been reported); its log holds the stacks, which must
+    show the teardown. The warning shows in pytest's summary, so each
+    occurrence is counted (docs/reliability.md).
     """
     if code == -TEARDOWN_DEADLINE_SIGNAL and 'in _teardown' in log:
         warnings.warn('%s: rclpy teardown passed its deadline (stacks: %s)' % (
             name, ' | '.join(l.strip() for l in log.splitlines() if l.strip().startswith('File'))[:600]))
         return True
-    return code == 0
+    return code == expected
 
 
 class Collector:
@@ -612,7 +615,7 @@ def test_bad_parameters_fail_at_start_naming_the_parameter(tmp_path):
                                            text=True)) for node, cmd, name in cases]
     for node, name, proc in procs:
         out, err = proc.communicate(timeout=60)
-        assert proc.returncode == 2, (node, name, proc.returncode, err)
+        assert exited_cleanly(node, proc.returncode, err, EXIT_PARAMETER_ERROR), (node, name, proc.returncode, err)
         assert "parameter '%s'" % name in err and 'Traceback' not in err, (node, err)
         if name == 'torque_time_constnt_s':      # a section no node can match is reported too
             assert "section '/**/brak' matches no bench node" in err, err

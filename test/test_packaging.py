@@ -15,6 +15,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
+from test_nodes import EXIT_PARAMETER_ERROR, exited_cleanly
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PREFIX = sys.prefix
 SHARE = os.path.join(PREFIX, 'share', 'gear_bench')
@@ -97,7 +99,8 @@ def test_ros2_run_executables_for_every_node_start_and_validate_parameters():
                                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd='/')
     for node, proc in procs.items():
         out, err = proc.communicate(timeout=90)
-        assert proc.returncode == 2, '%s: exit %s\n%s%s' % (node, proc.returncode, out, err)
+        assert exited_cleanly(node, proc.returncode, err, EXIT_PARAMETER_ERROR), '%s: exit %s\n%s%s' % (
+            node, proc.returncode, out, err)
         assert 'no_such_parameter_m' in err, (node, err)
 
 

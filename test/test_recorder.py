@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from gear_bench import recording
-from test_nodes import exited_cleanly
+from test_nodes import EXIT_PARAMETER_ERROR, exited_cleanly
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PUBLISHER = os.path.join(REPO, 'test', 'block_publisher.py')
@@ -207,7 +207,7 @@ def test_sigkill_loses_at_most_last_second_after_recovery(env, tmp_path, storage
 def test_bad_parameter_exits_naming_it(env, tmp_path):
     out = subprocess.run([sys.executable, '-c', RECORDER, '--ros-args', '-p', 'storage:=tape'],
                          env=env, capture_output=True, text=True, timeout=30)
-    assert out.returncode == 2
+    assert exited_cleanly('recorder', out.returncode, out.stderr, EXIT_PARAMETER_ERROR), (out.returncode, out.stderr)
     assert "'storage'" in out.stderr and "'tape'" in out.stderr and 'mcap' in out.stderr
 
 
