@@ -222,7 +222,8 @@ def run_suite(context, tmp_dir, scenario, speed_up, duration_s, predictor=False,
                         namespace='/predictor')
         # the collector must be matched with every publisher before block 0 (gear_pair's gates
         # only see subscriber counts, not the matching between two other processes)
-        outputs = ['drive/status', 'brake/status'] + [t for s in sensors for t in SENSOR_TOPICS[s]]
+        outputs = ['drive/status', 'brake/status'] + [t for s in sensors for t in SENSOR_TOPICS[s]] + (
+            ['/predictor/predicted'] if predictor else [])
         assert collector.spin_until(lambda: collector.matched(outputs), 60.0, procs), outputs
         procs.start('gear_pair', 'gear_pair', common + [
             'scenario:=' + scenario, 'speed_up:=%r' % speed_up, 'duration_s:=%r' % duration_s,
@@ -675,7 +676,8 @@ def test_predictor_skips_bad_measured_blocks_and_seq_gaps_with_a_counted_warning
     try:
         procs.start('predictor', 'gear_pair', ['mode:=predictor', 'model:=' + PAPER_MODEL,
                                                'measured_namespace:=/predictor'], namespace='/predictor')
-        assert collector.spin_until(lambda: pub.get_subscription_count() > 0 and any(
+        assert collector.spin_until(lambda: pub.get_subscription_count() > 0 and collector.matched(
+            ['/predictor/predicted']) and any(
             status_values(m).get('measured_publishers') == '1' for m in collector.status['gear_pair/status']),
             60.0, procs)
         for k in sent:
