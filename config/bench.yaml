@@ -89,3 +89,5 @@
     structural_noise_std_m_s2: 0.5   # broadband structure-borne noise at the path input [m/s^2]
     electrical_noise_std_v: 0.0005   # sensor + cable noise [V]
     seed: 2                      # noise generator seed
+    response: relative_acceleration  # the seat follows dte'' (Newton: dynamic mesh force / m_e); or mesh_deflection
+    sampling: two_sample_mean    # DAQ front end averages over +-1 sample (no folding near 50 kHz); or point

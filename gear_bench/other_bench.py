@@ -18,10 +18,20 @@ config/bench.yaml):
 * accelerometer path gain x0.1-10 (its transmissibility is known to an
   order of magnitude at best), mount mode 1.5-10 kHz, damping 0.02-0.1;
 * torque meters: offset +-0.2 N m, span +-2 %, bandwidth 0.5-2 kHz;
-* the drive's speed loop 10-40 Hz;
+* the drive's speed loop 10-40 Hz; the brake's current and powder lags
+  0.05-0.3 s and 0.03-0.3 s;
 * the recording starts from rest (the bench's own recorder) or in steady
   rolling with the encoders zeroed under load at a random shaft angle and no
   drive/brake blocks (a DAQ-only recorder started on a running bench).
+
+And the bench's *forms*, where the physics leaves the choice open
+(:data:`FORMS`, each drawn uniformly): what the accelerometer responds to,
+whether the DAQ samples it through a two-sample mean or at the instant (no
+anti-alias filter), whether a runout moves the contact along the profile,
+over which part of the engagement a cracked tooth loses stiffness, and where
+the drive's speed loop closes on a compliant input shaft. A diagnosis proven
+on values alone, with every effect and sensor in the model's exact form, is
+still an inverse crime.
 """
 import math
 from dataclasses import dataclass, field
@@ -30,7 +40,7 @@ import numpy as np
 
 from gear_bench.synth_bag import synthesize_bag
 
-__all__ = ['BenchDraw', 'REALISTIC_EFFECTS', 'draw_bench', 'in_encoder_frame', 'record']
+__all__ = ['BenchDraw', 'REALISTIC_EFFECTS', 'FORMS', 'EFFECT_FORMS', 'draw_bench', 'in_encoder_frame', 'record']
 
 
 @dataclass(frozen=True)
@@ -43,12 +53,16 @@ class BenchDraw:
     start: str
     seed: int
     notes: dict = field(default_factory=dict)
+    forms: dict = field(default_factory=dict)
 
     def plant(self, model, effects=None):
-        """The bench's physical pair: ``model`` with the drawn values and ``effects`` hidden in it."""
+        """The bench's physical pair: ``model`` with the drawn values and ``effects`` hidden in it, each
+        effect in the bench's drawn form (:data:`EFFECT_FORMS`) unless ``effects`` names one."""
         plant = model.with_overrides(self.overrides)
         for name, params in (effects or {}).items():
-            plant = plant.with_effect(name, **params)
+            forms = {param: self.forms[form] for param, form in EFFECT_FORMS.get(name, {}).items()
+                     if form in self.forms}
+            plant = plant.with_effect(name, **dict(forms, **params))
         return plant
 
 
@@ -70,6 +84,20 @@ REALISTIC_EFFECTS = {
                                                shaft_stiffness_n_m_per_rad=rng.uniform(1e3, 5e3),
                                                damping_ratio=rng.uniform(0.03, 0.1)),
 }
+
+
+#: The forms a drawn bench takes (docs/diagnosis.md, "Forms"): name -> the choices, drawn uniformly.
+FORMS = {
+    'accelerometer_response': ('relative_acceleration', 'mesh_deflection'),
+    'accelerometer_sampling': ('two_sample_mean', 'point'),
+    'runout_contact_shift': (1, 0),
+    'crack_loss_zone': (0, 1, 2),
+    'drive_loop': ('motor', 'pinion'),
+}
+#: effect -> {its form parameter: the bench form that sets it}.
+EFFECT_FORMS = {'pinion_runout': {'contact_shift': 'runout_contact_shift'},
+                'wheel_runout': {'contact_shift': 'runout_contact_shift'},
+                'tooth_defect': {'loss_zone': 'crack_loss_zone'}}
 
 
 def in_encoder_frame(effect, parameters, shift_rad, pinion_teeth, wheel_teeth):
@@ -103,7 +131,7 @@ def _log_uniform(rng, low, high):
     return float(math.exp(rng.uniform(math.log(low), math.log(high))))
 
 
-def draw_bench(model, seed, start=None):
+def draw_bench(model, seed, start=None, forms=None):
     """Draw a bench around ``model``'s nominal values (ranges in the module docstring).
 
     Parameters
@@ -113,6 +141,8 @@ def draw_bench(model, seed, start=None):
     seed : int
     start : {'rest', 'rolling'}, optional
         How its recordings start (default: drawn).
+    forms : dict, optional
+        Forms to set instead of drawing them (:data:`FORMS` names); ``{}`` draws all.
 
     Returns
     -------
@@ -142,9 +172,17 @@ def draw_bench(model, seed, start=None):
                           'output_bandwidth_hz': _log_uniform(rng, 500.0, 2000.0)},
     }
     drawn_start = 'rest' if rng.uniform() < 0.5 else 'rolling'
-    return BenchDraw(overrides=overrides, sensor_parameters=sensors,
-                     speed_loop_bandwidth_hz=_log_uniform(rng, 10.0, 40.0),
-                     start=start or drawn_start, seed=int(seed), notes={'pom_modulus_scale': modulus})
+    loop_hz = _log_uniform(rng, 10.0, 40.0)
+    # drawn after the values, so that a seed draws the same values as before forms were drawn
+    drawn = {name: choices[int(rng.integers(len(choices)))] for name, choices in FORMS.items()}
+    drawn.update(forms or {})
+    sensors['accelerometer'].update(response=drawn['accelerometer_response'],
+                                    sampling=drawn['accelerometer_sampling'])
+    sensors['brake'] = {'current_time_constant_s': _log_uniform(rng, 0.05, 0.3),
+                        'torque_time_constant_s': _log_uniform(rng, 0.03, 0.3)}
+    return BenchDraw(overrides=overrides, sensor_parameters=sensors, speed_loop_bandwidth_hz=loop_hz,
+                     start=start or drawn_start, seed=int(seed), notes={'pom_modulus_scale': modulus},
+                     forms=drawn)
 
 
 def record(path, model, draw, operating_points, effects=None, seed=0, start=None,
@@ -168,5 +206,6 @@ def record(path, model, draw, operating_points, effects=None, seed=0, start=None
     synthesize_bag(path, draw.plant(model, effects), operating_points, storage=storage, seed=seed,
                    sensor_parameters=draw.sensor_parameters, start=start, initial_pinion_angle_rad=angle,
                    speed_loop_bandwidth_hz=draw.speed_loop_bandwidth_hz,
-                   record_sensor_parameters=record_sensor_parameters)
+                   record_sensor_parameters=record_sensor_parameters,
+                   drive_loop=draw.forms.get('drive_loop', 'motor'))
     return angle

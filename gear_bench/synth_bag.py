@@ -108,7 +108,7 @@ def sensor_parameter_messages(typestore, stamp_ns, mappings):
 def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_path=None,
                    sample_rate_hz=50_000, block_samples=BLOCK_SAMPLES, sensor_config=None,
                    sensor_parameters=None, start='rest', initial_pinion_angle_rad=0.0,
-                   speed_loop_bandwidth_hz=None, record_sensor_parameters=True):
+                   speed_loop_bandwidth_hz=None, record_sensor_parameters=True, drive_loop='motor'):
     """Run the bench offline (lockstep, docs/nodes.md) and write its measured topics to a bag.
 
     ``start='rest'`` (the bench): the plant
@@ -161,6 +161,9 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     record_sensor_parameters : bool
         Write the sensor nodes' parameters to ``daq/sensor_parameters`` as the
         sensor nodes publish them (False: a recording without them).
+    drive_loop : str
+        Where the drive's loop closes with a compliant input shaft
+        (:data:`gear_model.dynamics.DRIVE_LOOPS`).
 
     Returns
     -------
@@ -187,7 +190,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
                        window_s=plant_params.get('operating_point_update_s', 0.5),
                        tolerance=plant_params.get('operating_point_tolerance', 0.05),
                        speed_loop_bandwidth_hz=speed_loop_bandwidth_hz,
-                       initial_pinion_angle_rad=float(initial_pinion_angle_rad))
+                       initial_pinion_angle_rad=float(initial_pinion_angle_rad), drive_loop=drive_loop)
     program = (_program_from_rest if start == 'rest' else _program_rolling)(
         plant, ops, model, n, fs, sensor_config, sensor_parameters)
     streams = {'/bench/daq/encoders': [], '/bench/daq/torque': [], '/bench/daq/accel': []}

@@ -43,16 +43,19 @@ class BenchPlant:
         (the bench's servo drive in speed mode; a predictor's virtual loop).
     initial_pinion_angle_rad : float
         theta1 of the steady-rolling start (``at_rest=False``) [rad].
+    drive_loop : str
+        Where the drive's loop closes with a compliant input shaft
+        (:data:`gear_model.dynamics.DRIVE_LOOPS`).
     """
 
     def __init__(self, model, sample_rate_hz, input_torque_nm, pinion_speed_rpm, at_rest, window_s,
                  tolerance, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
-                 initial_pinion_angle_rad=0.0):
+                 initial_pinion_angle_rad=0.0, drive_loop='motor'):
         self.stepper = PlantStepper(model, sample_rate_hz,
                                     input_torque_nm=max(abs(input_torque_nm), MIN_OPERATING_TORQUE_NM),
                                     pinion_speed_rpm=max(abs(pinion_speed_rpm), MIN_OPERATING_SPEED_RPM),
                                     speed_loop_bandwidth_hz=speed_loop_bandwidth_hz,
-                                    initial_pinion_angle_rad=initial_pinion_angle_rad)
+                                    initial_pinion_angle_rad=initial_pinion_angle_rad, drive_loop=drive_loop)
         if at_rest:
             rest = static_rolling_state(self.stepper.spec, 0.0, 0.0)
             self.stepper.set_state(dict(zip(STATE_KEYS, rest)))

@@ -30,17 +30,23 @@ import numpy as np
 
 from gear_model.fitting import IDENTIFIED_SD_RATIO, CachedResidual, FreeParameter, refine
 from gear_model.parameters import ParameterError
-from gear_model.residual import TORQUE_KEYS, Comparison, family_chi2
+from gear_model.residual import (BLOCKS, TORQUE_KEYS, Comparison, discrepancy_floor, discrepancy_variances,
+                                 family_chi2)
+from gear_model.sensors import AccelerometerModel
 
 __all__ = ['CalibrationParameter', 'PARAMETERS', 'Calibration', 'calibrate', 'apply_values', 'settings_of',
-           'NUISANCE',
+           'NUISANCE', 'CHAIN_FORMS', 'chain_form_parameters', 'open_chain_forms',
            'DEFAULT_TOLERANCE', 'MIN_TOLERANCE', 'SCREEN_SD_RATIO']
 
 #: The model's relative uncertainty before any calibration: DTE, and acceleration (the mount's
 #: mode anywhere in 1.5-10 kHz changes the path's gain at 4 fm by up to ~30 %).
-DEFAULT_TOLERANCE = {'dte': 0.03, 'accel': 0.3}
+DEFAULT_TOLERANCE = {'dte': 0.03, 'accel': 0.3, 'torque': 0.3}
 #: ... and while a calibration fits the chain (the path is then a parameter, not an uncertainty).
-CALIBRATION_TOLERANCE = {'dte': 0.03, 'accel': 0.03}
+CALIBRATION_TOLERANCE = {'dte': 0.03, 'accel': 0.03, 'torque': 0.3}
+#: The input torque's relative tolerance, never calibrated: a healthy run with a rigid input shaft has
+#: no torque at the mesh harmonics to measure the meter's dynamic response on (its bandwidth is known
+#: to a factor ~2: 30 % in amplitude and phase at the mesh harmonics).
+TORQUE_TOLERANCE = 0.3
 #: Smallest relative uncertainty a calibration claims.
 MIN_TOLERANCE = 0.02
 #: Screening: a parameter whose prior sd the bag would shrink by less than this factor is not fitted.
@@ -119,6 +125,15 @@ _MODULUS_KEYS = ('materials.pom.modulus_at_0c_pa', 'materials.pom.modulus_slope_
 NUISANCE = ('pom_modulus_scale', 'gear_pair.damping_ratio')
 #: Smallest prior sd (of the log) of a nuisance: ~4 K of flank temperature moves E(T) 3 %.
 NUISANCE_MIN_SD = 0.03
+#: A diagnosis' nuisance prior is the calibration's posterior sd times this (a run on another day:
+#: another flank temperature, another lubrication state of the POM), at least NUISANCE_MIN_SD.
+NUISANCE_WIDENING = 2.0
+#: The measurement chain's *forms*: choices, not values (what the accelerometer responds to).
+CHAIN_FORMS = {'accelerometer.response': tuple(AccelerometerModel.RESPONSES)}
+#: Chi-square a form must win by before a calibration calls it determined (as a verdict's delta BIC).
+FORM_EVIDENCE = 10.0
+#: A family the calibration leaves above this multiple of its noise floor is named as possibly a fault.
+STRONG_DISCREPANCY = 10.0
 #: Accelerometer gain prior of an uncalibrated chain (relative sd: effectively free).
 UNCALIBRATED_ACCEL_GAIN_SD = 10.0
 #: Allowance for remounting the accelerometer between runs (relative sd of the path gain).
@@ -147,9 +162,47 @@ def settings_of(model):
         if sd is None or not entry.get('value'):
             nuisance_sd[key] = documented
         else:
-            nuisance_sd[key] = max(NUISANCE_MIN_SD, sd / abs(entry['value']))
+            nuisance_sd[key] = max(NUISANCE_MIN_SD, NUISANCE_WIDENING * sd / abs(entry['value']))
     return {'calibrated': bool(cal), 'tolerance': tolerance, 'accel_gain_sd': gain_sd,
-            'torque_covariance': torque_cov, 'nuisance_sd': nuisance_sd}
+            'torque_covariance': torque_cov, 'nuisance_sd': nuisance_sd,
+            'discrepancy': discrepancy_from_section(cal.get('discrepancy')),
+            'open_forms': open_chain_forms(model)}
+
+
+def open_chain_forms(model):
+    """The chain forms (:data:`CHAIN_FORMS`) a diagnosis must try: those a calibration left undetermined,
+    or, without a calibration, those the model file's ``sensors`` section does not set."""
+    cal = model.calibration or {}
+    if 'forms' in cal:
+        return tuple(k for k, v in (cal['forms'] or {}).items() if k in CHAIN_FORMS and not v.get('determined'))
+    sensors = model.sensors or {}
+    return tuple(k for k in CHAIN_FORMS if k.split('.')[1] not in (sensors.get(k.split('.')[0]) or {}))
+
+
+def discrepancy_section(table):
+    """A :func:`gear_model.residual.discrepancy_floor` as model-file rows (families with a floor only)."""
+    units = {'dte': 'm^2', 'accel': '(m/s^2)^2', 'torque': '(N m)^2'}
+    return [{'signal': signal, 'shaft': shaft, 'family': int(f), 'variance': float(row['variance']),
+             'spread': float(row['spread']), 'unit': units[signal]}
+            for (signal, shaft), rows in table.items() for f, row in sorted(rows.items()) if row['variance'] > 0.0]
+
+
+def discrepancy_from_section(rows):
+    """``{(signal, shaft): {family: variance}}`` of a model file's ``calibration.discrepancy`` rows
+    (ParameterError naming the row that is not one)."""
+    out = {}
+    for i, row in enumerate(rows or ()):
+        try:
+            block = (str(row['signal']), str(row['shaft']))
+            family, variance = int(row['family']), float(row['variance'])
+        except (KeyError, TypeError, ValueError):
+            raise ParameterError('calibration.discrepancy[%d]' % i, row, '{signal, shaft, family, variance, spread, '
+                                 'unit} as gear-bench calibrate writes it') from None
+        if block not in BLOCKS or family < 0 or not variance >= 0.0:
+            raise ParameterError('calibration.discrepancy[%d]' % i, row, 'signal dte|accel|torque, shaft pinion|wheel, '
+                                 'family >= 0, variance >= 0')
+        out.setdefault(block, {})[family] = variance
+    return out
 
 
 
@@ -182,6 +235,8 @@ def apply_values(model, chain, values, reference=None):
         if key == 'pom_modulus_scale':
             for k in _MODULUS_KEYS:
                 overrides[k] = _model_value(base, k) * float(value)
+        elif key in CHAIN_FORMS:
+            chain_values[key] = CHAIN_FORMS[key][int(value)]
         elif key.split('.')[0] in ('accelerometer', 'torque_meters', 'encoders'):
             chain_values[key] = float(value)
         else:
@@ -210,6 +265,17 @@ def free_parameters(model, chain, parameters, prior_sd=None):
             hi = min(hi, 0.39 * 50_000.0)
         free.append(FreeParameter(p.key, p.unit, lo, hi, log_scale=p.log_scale, prior_centre=centre, prior_sd=sd))
     return tuple(free)
+
+
+def chain_form_parameters(chain, keys):
+    """A ``'form'`` FreeParameter for each chain form in ``keys`` (:data:`CHAIN_FORMS`), starting at the
+    chain's current choice."""
+    out = []
+    for key in keys:
+        choices = CHAIN_FORMS[key]
+        out.append(FreeParameter(key, '-', 0, len(choices) - 1, kind='form',
+                                 prior_centre=choices.index(chain.value(key))))
+    return tuple(out)
 
 
 def residual_function(comparison, model, chain, span, failure_scale=10.0):
@@ -273,6 +339,8 @@ class Calibration:
     words: list
     conditions: list = field(default_factory=list)
     n_replays: int = 0
+    discrepancy: dict = field(default_factory=dict)
+    forms: dict = field(default_factory=dict)
 
     def calibrated_model(self):
         """The calibrated model carrying its chain (``sensors``) and this record (``calibration``)."""
@@ -292,6 +360,8 @@ class Calibration:
             'residual_to_floor_before': round(self.before.ratio, 4),
             'residual_to_floor_after': round(self.after.ratio, 4),
             'healthy': bool(self.healthy),
+            'discrepancy': discrepancy_section(self.discrepancy),
+            'forms': {k: dict(v) for k, v in self.forms.items()},
         }
 
     def to_json(self):
@@ -304,6 +374,7 @@ class Calibration:
             'families_above_floor': [f for f in self.families if f['above_floor']],
             'tolerance': self.tolerance, 'accel_gain_sd': self.accel_gain_sd, 'healthy': self.healthy,
             'mesh_phase_rad': self.after.mesh_phase_rad, 'words': self.words, 'n_replays': self.n_replays,
+            'discrepancy': discrepancy_section(self.discrepancy), 'forms': self.forms,
         }
 
 
@@ -374,13 +445,48 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
     tolerance = _tolerance(judged, after)
     families = family_chi2(after, judged)
     healthy = not any(f['above_floor'] for f in families)
+    # what the calibrated model still leaves (its tolerance applied) is the bench's discrepancy floor
+    weighed = judged.with_floor(tolerance=tolerance)
+    discrepancy = discrepancy_floor(weighed.evaluate(cal_model, cal_chain)[0], weighed)
+    forms, cal_chain = _chain_forms(weighed.with_floor(discrepancy=discrepancy_variances(discrepancy)),
+                                    cal_model, cal_chain)
     cov = _torque_covariance(final, fitted, free)
     cal = Calibration(model=cal_model, chain=cal_chain, estimates=estimates, correlation=final.correlation,
                       before=before, after=after, families=families, tolerance=tolerance, torque_covariance=cov,
                       accel_gain_sd=float(gain_sd / gain), healthy=healthy, words=[], conditions=list(comparison.spans['full']),
-                      n_replays=comparison.n_replays + judged.n_replays)
+                      n_replays=comparison.n_replays + judged.n_replays, discrepancy=discrepancy, forms=forms)
     cal.words = _words(cal, measurement) + list(comparison.warnings)
     return cal
+
+
+def _chain_forms(comparison, model, chain):
+    """Each chain form (:data:`CHAIN_FORMS`) judged on the bag: ``({key: {'value', 'determined', 'why'}}, chain)``.
+
+    A form is determined when one choice beats every other by ``FORM_EVIDENCE`` of chi-square (the
+    chain then carries it); else it stays open (the chain keeps its value) and the diagnosis tries
+    each choice with every hypothesis.
+    """
+    out = {}
+    for key, choices in CHAIN_FORMS.items():
+        chi2 = {c: comparison.evaluate(model, chain.with_values({key: c}))[0].chi2 for c in choices}
+        best = min(chi2, key=chi2.get)
+        margin = min(v for c, v in chi2.items() if c != best) - chi2[best]
+        if margin >= FORM_EVIDENCE:
+            chain = chain.with_values({key: best})
+            out[key] = {'value': best, 'determined': True,
+                        'why': 'chi-square %.0f lower than with %s' % (margin, ' or '.join(c for c in choices
+                                                                                 if c != best))}
+        else:
+            out[key] = {'value': chain.value(key), 'determined': False,
+                        'why': 'not identifiable from this run (chi-square differs by %.1f): %s' % (
+                            margin, _FORM_IDENTIFIED_BY[key])}
+    return out, chain
+
+
+_FORM_IDENTIFIED_BY = {
+    'accelerometer.response': 'the choices differ only where the pair has a transmission error (a runout, a '
+                              'profile error, the static TE); the diagnosis tries both and the first bag with a '
+                              'transmission error the diagnosis names determines it'}
 
 
 def _screen(comparison, model, chain, free):
@@ -421,6 +527,7 @@ def _tolerance(comparison, evaluation):
                 excess += float(np.sum(np.clip(r - t.noise[signal, shaft], 0.0, None)[strong]))
                 power += float(np.sum(p[strong]))
         out[signal] = max(MIN_TOLERANCE, math.sqrt(excess / power) if power > 0 else MIN_TOLERANCE)
+    out['torque'] = TORQUE_TOLERANCE
     return out
 
 
@@ -432,8 +539,9 @@ def _torque_covariance(fit, fitted, free):
     for i, a in enumerate(TORQUE_KEYS):
         for j, b in enumerate(TORQUE_KEYS):
             if a in names and b in names:
-                sa, sb = fit.uncertainty[a], fit.uncertainty[b]
-                cov[i, j] = fit.correlation.get((a, b), 0.0) * sa * sb
+                # a meter parameter on its search bound has no Gauss-Newton sd: its prior's
+                sa, sb = (by_name[x].prior_sd if fit.uncertainty[x] is None else fit.uncertainty[x] for x in (a, b))
+                cov[i, j] = fit.correlation.get((a, b), 0.0 if i != j else 1.0) * sa * sb
             elif i == j:
                 cov[i, j] = by_name[a].prior_sd ** 2 if a in by_name else 0.0
     return cov
@@ -475,7 +583,10 @@ def _words(cal, measurement):
         words.append('%s = %.4g +- %.2g %s (prior %.4g)' % (e['key'], e['value'], e['uncertainty'], e['unit'],
                                                            e['prior']))
     for e in weak:
-        if e['fitted']:
+        if e['fitted'] and e['uncertainty'] is None:
+            words.append('%s = %.4g %s (prior %.4g): on the search bound of its prior; identified by %s' % (
+                e['key'], e['value'], e['unit'], e['prior'], e['identified_by']))
+        elif e['fitted']:
             words.append('%s = %.4g +- %.2g %s (prior %.4g): weakly identified (sd %.0f %% of the prior\'s); '
                          'identified by %s' % (e['key'], e['value'], e['uncertainty'], e['unit'], e['prior'],
                                                100 * e['sd_ratio'], e['identified_by']))
@@ -491,11 +602,20 @@ def _words(cal, measurement):
                      'stiffness error, cannot be told apart; calibrate on two loads')
     above = [f for f in cal.families if f['above_floor']]
     if above:
-        words.append('after calibration the residual is still above the floor at %s: the "healthy" run may '
-                     'not be healthy (diagnose it, or calibrate on another run)' % ', '.join(
+        strong = [f for f in above if f['chi2'] > STRONG_DISCREPANCY * f['dof']]
+        words.append('after calibration the residual is above the noise floor at %s: no bench value fits it, '
+                     'so it is this model\'s error of form on this bench, kept as the bench\'s discrepancy '
+                     'floor (a diagnosis judges later runs against it, not as a fault)' % ', '.join(
                          '%s (z %.1f)' % (f['family'], f['z_score']) for f in above[:4]))
+        if strong:
+            words.append('%s left %.0fx the noise floor or more: if this run is not healthy, a fault in it '
+                         'becomes the reference (diagnose it with the uncalibrated model, or calibrate on '
+                         'another run)' % (', '.join(f['family'] for f in strong[:4]), STRONG_DISCREPANCY))
     else:
         words.append('after calibration the residual is at the floor in every order family')
+    for key, form in cal.forms.items():
+        words.append('%s = %s: %s' % (key, form['value'], form['why']) if form['determined'] else
+                     '%s: %s' % (key, form['why']))
     if not measurement.dte_mean_known:
         words.append('the encoders were zeroed under load: the mesh phase (%.4f rad) was fitted and the DTE '
                      'mean is not known' % cal.after.mesh_phase_rad)

@@ -11,8 +11,10 @@ analysis needs to compare like with like (the ``encoders``,
 * encoders: counts per revolution (quantization floor);
 * torque meters: zero offset and span (gain), ``T_meas = gain T + offset``;
 * accelerometer: the transmissibility of the path gear -> bearing seat
-  (``loa_path_gain``) and its structural mode (``loa_resonance_hz``,
-  ``loa_damping_ratio``).
+  (``loa_path_gain``), its structural mode (``loa_resonance_hz``,
+  ``loa_damping_ratio``), and what the seat responds to (``response``: the
+  gears' relative acceleration, or the mesh deflection's; a form, not a
+  value: :data:`gear_model.sensors.AccelerometerModel.RESPONSES`).
 
 Where it comes from (:func:`resolve_chain`): the model file's ``sensors``
 section (a calibration writes the fitted values there), else the values the
@@ -168,6 +170,19 @@ class MeasurementChain:
         return ((np.asarray(input_measured_nm) - t['input_offset_n_m']) / t['input_gain'],
                 (np.asarray(output_measured_nm) - t['output_offset_n_m']) / t['output_gain'])
 
+    def torque_response(self, frequency_hz, sample_rate_hz):
+        """Complex gain of the input torque meter at ``frequency_hz`` (measured / shaft torque): its span
+        times its signal conditioner's first-order low-pass, as the bench's meter model discretises it."""
+        t = self.node('torque_meters')
+        return t['input_gain'] * _first_order_response(float(t['input_bandwidth_hz']), float(sample_rate_hz),
+                                                       frequency_hz)
+
+    @property
+    def accel_source(self):
+        """The model spectrum the accelerometer is compared with: ``'accel'`` (the relative
+        acceleration dte'') or ``'accel_deflection'`` (the mesh deflection's, response ``mesh_deflection``)."""
+        return 'accel_deflection' if self.node('accelerometer')['response'] == 'mesh_deflection' else 'accel'
+
     def accel_response(self, frequency_hz, sample_rate_hz):
         """Complex gain of the line-of-action path at ``frequency_hz`` (measured / mesh acceleration).
 
@@ -179,6 +194,13 @@ class MeasurementChain:
         a = self.node('accelerometer')
         return a['loa_path_gain'] * _mode_response(float(a['loa_resonance_hz']), float(a['loa_damping_ratio']),
                                                    float(sample_rate_hz), np.asarray(frequency_hz, dtype=float))
+
+
+def _first_order_response(cutoff_hz, sample_rate_hz, frequency_hz):
+    """Response of the exact discrete first-order low-pass of the torque meters (sensors._FirstOrderLowPass)."""
+    a = math.exp(-2.0 * math.pi * cutoff_hz / sample_rate_hz)
+    z = np.exp(-2j * math.pi * np.asarray(frequency_hz, dtype=float) / sample_rate_hz)
+    return (1.0 - a) / (1.0 - a * z)
 
 
 @functools.lru_cache(maxsize=256)

@@ -36,14 +36,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gear_model import effects, residual_map
-from gear_model.calibration import NUISANCE, PARAMETERS, apply_values, free_parameters, settings_of
-from gear_model.fitting import CachedResidual, FreeParameter, refine, sweep
+from gear_model.calibration import (CHAIN_FORMS, NUISANCE, PARAMETERS, apply_values, chain_form_parameters,
+                                    free_parameters, settings_of)
+from gear_model.fitting import CachedResidual, FreeParameter, choose_forms, refine, sweep
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError
 from gear_model.residual import Comparison, family_chi2
 
 __all__ = ['Hypothesis', 'Candidate', 'Diagnosis', 'diagnose', 'effect_hypotheses', 'recalibration_hypothesis',
-           'EVIDENCE_THRESHOLD', 'REFINED_HYPOTHESES', 'NUISANCE', 'FIT_WHEEL_REVOLUTIONS']
+           'signature_families', 'EVIDENCE_THRESHOLD', 'REFINED_HYPOTHESES', 'NUISANCE', 'FIT_WHEEL_REVOLUTIONS',
+           'MATCH_SHARE', 'MOST_EXPLAINED', 'NUISANCE_LIMIT_SD']
 
 #: delta BIC a hypothesis needs to be a verdict ("very strong" on Kass & Raftery's scale).
 EVIDENCE_THRESHOLD = 10.0
@@ -60,6 +62,18 @@ REFINE_EVALUATIONS = 8
 #: plus ``FLOOR_SLACK`` x the error's floor (a change within half the noise floor is not measurable).
 ERROR_SLACK = 0.01
 FLOOR_SLACK = 0.5
+#: A hypothesis whose signature families hold this share of the null's excess is always refined,
+#: from START_TURNS starts (its phases turned around the circle).
+MATCH_SHARE = 0.5
+START_TURNS = 4
+#: A verdict explains at least this share of the excess in its signature families (in the sensor
+#: that sees each order best); below FULLY_EXPLAINED the verdict states the remainder.
+MOST_EXPLAINED = 0.5
+FULLY_EXPLAINED = 0.9
+#: A candidate that moves a nuisance further than this (prior sd) from the calibration is no verdict;
+#: the fits search the nuisances within NUISANCE_BOUND_SD.
+NUISANCE_LIMIT_SD = 3.0
+NUISANCE_BOUND_SD = 5.0
 
 
 @dataclass(frozen=True)
@@ -80,6 +94,8 @@ class Hypothesis:
         The measurement signature it predicts, in words.
     load_scaling : str or None
         How its signature scales with load (effects only).
+    effect_cls : type or None
+        The Effect subclass (effects only): its signature orders.
     """
 
     kind: str
@@ -88,6 +104,7 @@ class Hypothesis:
     build: object
     signature: str = ''
     load_scaling: str = None
+    effect_cls: object = None
 
 
 @dataclass(frozen=True)
@@ -109,6 +126,7 @@ class Candidate:
     eligible: bool
     n_replays: int = 0
     model: object = None
+    judged: dict = None
 
     @property
     def refined(self):
@@ -116,6 +134,7 @@ class Candidate:
 
     def to_json(self):
         """JSON-ready dict (keys of docs/diagnosis.md)."""
+        j = self.judged or {}
         return {
             'kind': self.kind, 'effect': self.name,
             'parameters': _json_floats(self.parameters), 'uncertainty': _json_floats(self.uncertainty),
@@ -126,6 +145,12 @@ class Candidate:
             'refined': self.refined, 'explained_fraction': round(float(self.explained_fraction), 4),
             'delta_bic': round(float(self.delta_bic), 2), 'n_parameters': self.n_parameters,
             'eligible': self.eligible, 'evidence': self.evidence, 'n_replays': self.n_replays,
+            'signature_families': j.get('signature_families', []),
+            'signature_share': round(float(j.get('signature_share', 0.0)), 4),
+            'signature_explained_fraction': (round(float(j['signature_explained']), 4)
+                                             if 'signature_explained' in j else None),
+            'nuisance_shift_sd': _json_floats(j.get('nuisance_shift_sd') or {}),
+            'forms': dict(j.get('forms') or {}),
         }
 
 
@@ -201,7 +226,9 @@ def _free_parameters(effect_cls, geometry):
         lo, hi = _search_range(name, decl, geometry)
         if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
             continue
-        if decl.integer:
+        if decl.form:
+            kind = 'form'
+        elif decl.integer:
             kind = 'integer'
         elif decl.unit == 'rad' and 'phase' in name:
             kind, lo, hi = 'phase', -math.pi, math.pi
@@ -209,9 +236,12 @@ def _free_parameters(effect_cls, geometry):
             kind = 'continuous'
         log_scale = kind == 'continuous' and lo > 0 and hi / lo > 20
         names = [f'{name}[{i}]' for i in range(_vector_length(effect_cls))] if decl.max_length else [name]
+        prior = {} if decl.prior is None else {'prior_centre': float(decl.prior[0]),
+                                               'prior_sd': float(decl.prior[1]) if log_scale else
+                                               float(decl.prior[0] * decl.prior[1])}
         for n in names:
             free.append(FreeParameter(name=n, unit=decl.unit, lower=float(lo), upper=float(hi), kind=kind,
-                                      log_scale=log_scale))
+                                      log_scale=log_scale, **prior))
     return tuple(free)
 
 
@@ -242,7 +272,7 @@ def _refit_parameters(model, geometry):
             continue
         current = eff.params
         for p in _free_parameters(type(eff), geometry):
-            if p.kind == 'integer':
+            if p.kind in ('integer', 'form'):
                 continue
             base, _, index = p.name.partition('[')
             value = current[base]
@@ -287,7 +317,7 @@ def effect_hypotheses(model):
                 base = base.with_effect(other, **merged)
             return base.with_effect(name, **_effect_arguments(own))
 
-        hypotheses.append(Hypothesis('effect', name, free + refit, build, cls.signature, cls.load_scaling))
+        hypotheses.append(Hypothesis('effect', name, free + refit, build, cls.signature, cls.load_scaling, cls))
     return hypotheses
 
 
@@ -309,45 +339,57 @@ def recalibration_hypothesis(model, chain):
 # --------------------------------------------------------------------------
 
 class _Problem:
-    """The comparison plus the nuisances: residual functions of hypotheses."""
+    """The comparison plus the nuisances and the open chain forms: residual functions of hypotheses."""
 
     def __init__(self, measurement, model, chain, settings, fit_wheel_revolutions):
         self.model = model
         self.chain = chain
         self.comparison = Comparison(measurement, model, chain, settings['tolerance'], settings['accel_gain_sd'],
-                                     settings['torque_covariance'], fit_wheel_revolutions)
+                                     settings['torque_covariance'], fit_wheel_revolutions,
+                                     discrepancy=settings['discrepancy'])
         nuisance = [p for p in PARAMETERS if p.key in NUISANCE]
-        self.nuisance = free_parameters(model, chain, nuisance, prior_sd=settings['nuisance_sd'])
+        self.nuisance = tuple(_within_prior(p) for p in free_parameters(model, chain, nuisance,
+                                                                         prior_sd=settings['nuisance_sd']))
+        self.forms = chain_form_parameters(chain, settings['open_forms'])
 
     def build(self, hypothesis, values):
-        """The model of a hypothesis with its values and the nuisances applied."""
-        own = {k: v for k, v in values.items() if k not in NUISANCE}
-        nuisance = {k: v for k, v in values.items() if k in NUISANCE}
+        """``(model, chain)`` of a hypothesis with its values, the nuisances and the chain forms applied."""
+        shared = {k: v for k, v in values.items() if k in NUISANCE or k in CHAIN_FORMS}
+        own = {k: v for k, v in values.items() if k not in shared}
         model = hypothesis.build(self.model, own) if hypothesis is not None else self.model
-        return apply_values(model, self.chain, nuisance, reference=self.model)[0]
+        return apply_values(model, self.chain, shared, reference=self.model)
+
+    def evaluate(self, hypothesis, values, span='full'):
+        """The Evaluation of a hypothesis (None: the null) with ``values`` on a span."""
+        return self.comparison.evaluate(*self.build(hypothesis, values), span=span)[0]
 
     def residual(self, hypothesis, span, fixed_nuisance=None):
-        """CachedResidual of a hypothesis (None: the null) with the nuisances, on a span.
+        """CachedResidual of a hypothesis (None: the null) with the nuisances and chain forms, on a span.
 
         ``fixed_nuisance`` {key: value} holds the nuisances instead of fitting them.
         """
         own = hypothesis.free if hypothesis is not None else ()
-        free = own if fixed_nuisance is not None else own + self.nuisance
+        free = own + self.forms + (() if fixed_nuisance is not None else self.nuisance)
         base = self.comparison.evaluate(self.model, span=span)[0].vector
 
         def residual_of_values(values):
             values = dict(fixed_nuisance or {}, **values)
             try:
-                r = self.comparison.evaluate(self.build(hypothesis, values), span=span)[0].vector
+                r = self.evaluate(hypothesis, values, span).vector
             except (ParameterError, FloatingPointError, ValueError):
                 return 10.0 * base
             return r if np.all(np.isfinite(r)) else 10.0 * base
 
         return CachedResidual(residual_of_values, free)
 
-    def fit(self, hypothesis, start):
-        """Refine a hypothesis on the windows, its own parameters first (nuisances held at their
-        prior centres), then jointly with the nuisances, then a step on the whole bag.
+    def centres(self):
+        """The nuisances at their prior centres (the calibration) and the chain's forms."""
+        return dict({p.name: p.prior_centre for p in self.nuisance}, **{p.name: p.prior_centre for p in self.forms})
+
+    def fit(self, hypothesis, starts):
+        """Refine a hypothesis on the windows from each of ``starts``, its own parameters first (nuisances
+        held at their prior centres), then from the best jointly with the nuisances, then a step on the
+        whole bag; the forms are chosen before each step.
 
         The null (``hypothesis`` None) is fitted with a robust loss: when the model lacks an
         effect that leaves a residual many times the floor at a few orders, least squares
@@ -356,16 +398,25 @@ class _Problem:
         """
         n = 0
         loss = 'cauchy' if hypothesis is None else 'linear'
+        held = {p.name: p.prior_centre for p in self.nuisance}
+        start = dict(starts[0])
         if hypothesis is not None:
-            held = {p.name: p.prior_centre for p in self.nuisance}
             own = self.residual(hypothesis, 'window', fixed_nuisance=held)
-            start = dict(refine(own, dict(start, **held), max_nfev=REFINE_EVALUATIONS).values, **held)
+            fits = [refine(own, choose_forms(own, dict(s, **held)), max_nfev=REFINE_EVALUATIONS) for s in starts]
+            start = dict(min(fits, key=lambda f: f.cost + f.prior_cost).values, **held)
             n += own.n_evaluations
         window = self.residual(hypothesis, 'window')
-        fit_w = refine(window, start, max_nfev=REFINE_EVALUATIONS, loss=loss)
+        fit_w = refine(window, choose_forms(window, start), max_nfev=REFINE_EVALUATIONS, loss=loss)
         full = self.residual(hypothesis, 'full')
-        fit = refine(full, fit_w.values, max_nfev=2, loss=loss)
+        fit = refine(full, choose_forms(full, fit_w.values), max_nfev=2, loss=loss)
         return fit, n + window.n_evaluations + full.n_evaluations
+
+
+def _within_prior(parameter):
+    """A nuisance searched within ``NUISANCE_BOUND_SD`` of its prior (never over a free range)."""
+    c, sd = parameter.prior_centre, parameter.prior_sd
+    lo, hi = c * math.exp(-NUISANCE_BOUND_SD * sd), c * math.exp(NUISANCE_BOUND_SD * sd)
+    return replace(parameter, lower=max(parameter.lower, lo), upper=min(parameter.upper, hi))
 
 
 def _errors(evaluation, n):
@@ -384,9 +435,83 @@ def _floors(comparison):
     return out
 
 
-def _raises_no_error(before, after, floors):
-    """True when neither of compare's errors grows measurably (ERROR_SLACK, FLOOR_SLACK)."""
-    return all(after[k] <= before[k] * (1 + ERROR_SLACK) + FLOOR_SLACK * floors[k] for k in before)
+def _raised(before, after, floors):
+    """compare's errors that grow measurably (by more than ERROR_SLACK plus FLOOR_SLACK x the floor)."""
+    return [k for k in before if after[k] > before[k] * (1 + ERROR_SLACK) + FLOOR_SLACK * floors[k]]
+
+
+def signature_families(effect_cls):
+    """Labels of the order families (:func:`gear_model.residual.family_chi2`) an effect's signature lies in.
+
+    ``('pinion_order', n)`` and ``('mesh_sideband', 'pinion', n)`` -> ``'pinion order n'`` (the family
+    of the order and its sidebands), likewise for the wheel; ``('mesh_order', k)`` and a resonance
+    (it amplifies the mesh harmonics near it) -> ``'mesh harmonics'``; ``('torque', 'loss')`` ->
+    ``'torque balance'``.
+    """
+    out = []
+    for entry in effect_cls.signature_orders:
+        kind = entry[0]
+        if kind in ('pinion_order', 'wheel_order'):
+            label = '%s order %d' % (kind.split('_')[0], entry[1])
+        elif kind == 'mesh_sideband':
+            label = '%s order %d' % (entry[1], entry[2])
+        elif kind == 'mesh_order':
+            label = 'mesh harmonics' if entry[1] >= 1 else None
+        elif kind == 'resonance':
+            label = 'mesh harmonics'
+        elif kind == 'torque' and entry[1] == 'loss':
+            label = 'torque balance'
+        else:
+            label = None
+        if label is not None and label not in out:
+            out.append(label)
+    return tuple(out)
+
+
+def _excess(families, labels=None):
+    """Sum of the chi-square above the degrees of freedom over families (``labels`` only, if given)."""
+    return sum(max(f['chi2'] - f['dof'], 0.0) for f in families if labels is None or f['family'] in labels)
+
+
+@dataclass(frozen=True)
+class _Null:
+    """The model with its nuisances fitted (and its chain forms chosen)."""
+
+    values: dict
+    evaluation: object
+    cost: float
+    n_data: int
+    families: tuple
+
+    @property
+    def excess(self):
+        return _excess(self.families)
+
+
+def _fit_null(problem):
+    fit, _ = problem.fit(None, [problem.centres()])
+    values = {p.name: fit.values[p.name] for p in problem.nuisance + problem.forms}
+    evaluation = problem.evaluate(None, values)
+    return _Null(values=values, evaluation=evaluation, cost=fit.cost + fit.prior_cost, n_data=fit.n_data,
+                 families=tuple(family_chi2(evaluation, problem.comparison)))
+
+
+def _signature_share(hypothesis, null):
+    """Share of the null's excess chi-square in the hypothesis' signature families."""
+    labels = signature_families(hypothesis.effect_cls) if hypothesis.effect_cls is not None else ('mesh harmonics',)
+    return _excess(null.families, labels) / null.excess if null.excess > 0 else 0.0
+
+
+def _starts(hypothesis, values, n_turns):
+    """Starting points of a refinement: the swept values, and every phase turned around the circle."""
+    phases = [p for p in hypothesis.free if p.kind == 'phase']
+    starts = [dict(values)]
+    for k in range(1, n_turns if phases else 1):
+        turned = dict(values)
+        for p in phases:
+            turned[p.name] = p.lower + (values[p.name] - p.lower + 2 * math.pi * k / n_turns) % (2 * math.pi)
+        starts.append(turned)
+    return starts
 
 
 def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=FIT_WHEEL_REVOLUTIONS):
@@ -397,7 +522,8 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     measurement : gear_model.measurement.Measurement
         What the bench recorded (never ground truth).
     model : GearPairModel
-        The model (calibrated: its ``calibration`` section sets the tolerances and priors).
+        The model (calibrated: its ``calibration`` section sets the tolerances, priors and the
+        bench's discrepancy floor).
     chain : gear_model.chain.MeasurementChain
     hypotheses : sequence of Hypothesis, optional
         Default: :func:`effect_hypotheses` and :func:`recalibration_hypothesis`.
@@ -418,73 +544,163 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     n_cond = len(comparison.spans['full'])
     base_eval = comparison.evaluate(model)[0]
     before = _errors(base_eval, n_cond)
-    floors = _floors(comparison)
-    # the null: nuisances only
-    null_fit, _ = problem.fit(None, {p.name: p.prior_centre for p in problem.nuisance})
-    null_values = {p.name: null_fit.values[p.name] for p in problem.nuisance}
-    null_eval = comparison.evaluate(problem.build(None, null_values))[0]
-    null_cost = null_fit.cost + null_fit.prior_cost
-    n_data = null_fit.n_data
-    # the sweeps hold the nuisances at their prior centres (the calibration): the null's fitted
-    # values may have been dragged by the effect the model lacks
-    centres = {p.name: p.prior_centre for p in problem.nuisance}
-    window_null_cost = problem.residual(None, 'window').total_cost(centres)
+    null = _fit_null(problem)
     if hypotheses is None:
         hypotheses = effect_hypotheses(model) + [recalibration_hypothesis(model, chain)]
-    teeth = _suspect_wheel_teeth(null_eval, comparison)
+    swept = _sweep(problem, hypotheses, null)
+    refined = _chosen_for_refinement(swept, null)
+    judge = _Judge(problem, null, before, _floors(comparison), n_cond)
+    candidates = [judge.refined(h, values, n_sweep) if h.name in refined else judge.swept(h, values, cost, n_sweep)
+                  for cost, h, values, n_sweep in swept]
+    candidates.sort(key=lambda c: (not c.refined, -c.delta_bic))
+    candidates = [replace(c, evidence=_evidence(c, hypotheses, comparison)) for c in candidates]
+    families = list(null.families)
+    verdict = _verdict(candidates, families, settings)
+    if verdict['kind'] == 'unexplained':
+        verdict = _pointers(verdict, residual_map.locate(null.evaluation, comparison, families), candidates)
+    conditions = tuple(_condition_row(comparison, base_eval, null.evaluation, i) for i in range(n_cond))
+    words = _words(comparison, null.evaluation, families, verdict, measurement)
+    return Diagnosis(conditions=conditions, candidates=tuple(candidates), verdict=verdict,
+                     residual_to_floor_ratio=null.evaluation.ratio, families=tuple(families), words=words,
+                     warnings=tuple(measurement.warnings) + tuple(comparison.warnings),
+                     n_simulations=comparison.n_replays,
+                     mesh_phase_rad=_verdict_mesh_phase(candidates, verdict, null.evaluation),
+                     settings={'calibrated': settings['calibrated'], 'tolerance': settings['tolerance'],
+                               'accel_gain_sd': settings['accel_gain_sd'], 'chain': chain.source,
+                               'open_forms': list(settings['open_forms']),
+                               'discrepancy_floor': bool(settings['discrepancy'])})
+
+
+def _sweep(problem, hypotheses, null):
+    """Coarse sweep of every hypothesis on the fit windows, the nuisances at their prior centres (the
+    null's fitted values may have been dragged by the effect the model lacks): ``[(cost, hypothesis,
+    values, replays)]``, cheapest first."""
+    centres = problem.centres()
+    teeth = _suspect_wheel_teeth(null.evaluation, problem.comparison)
     swept = []
     for hypothesis in hypotheses:
         hypothesis = _with_tooth_guesses(hypothesis, teeth)
-        residual = problem.residual(hypothesis, 'window', fixed_nuisance=centres)
-        values = dict(sweep(residual), **centres)
+        residual = problem.residual(hypothesis, 'window', fixed_nuisance={p.name: p.prior_centre
+                                                                           for p in problem.nuisance})
+        values = dict(centres, **sweep(residual, centres))
         swept.append((residual.total_cost(values), hypothesis, values, residual.n_evaluations))
     swept.sort(key=lambda item: item[0])
-    candidates = []
-    for rank, (cost, hypothesis, values, n_sweep) in enumerate(swept):
-        k = len([p for p in hypothesis.free])
-        if rank < REFINED_HYPOTHESES:
-            fit, n_fit = problem.fit(hypothesis, values)
-            fitted = problem.build(hypothesis, fit.values)
-            after_eval = comparison.evaluate(fitted)[0]
-            total = fit.cost + fit.prior_cost
-            delta_bic = null_cost - total - k * math.log(n_data)
-            explained = _explained(null_eval.chi2, after_eval.chi2, null_eval.dof)
-            after = _errors(after_eval, n_cond)
-            eligible = _raises_no_error(before, after, floors)
-            values, uncertainty, n_rep = fit.values, fit.uncertainty, n_sweep + n_fit
-            mesh_phase = after_eval.mesh_phase_rad
-        else:
-            n_window = comparison.evaluate(model, span='window')[0].dof
-            delta_bic = window_null_cost - cost - k * math.log(n_window)
-            explained = _explained(window_null_cost, cost, n_window)
-            after, eligible, uncertainty, n_rep = None, False, {p.name: None for p in hypothesis.free}, n_sweep
-            fitted = problem.build(hypothesis, values)
-            mesh_phase = null_eval.mesh_phase_rad
-        own = {p.name: values[p.name] for p in hypothesis.free}
-        nuisance = {p.name: values.get(p.name, null_values[p.name]) for p in problem.nuisance}
-        nuisance['mesh_phase_rad'] = mesh_phase     # the candidate's own: an effect at the mesh orders moves it
-        nuisance_sd = {p.name: uncertainty.get(p.name) for p in problem.nuisance}
-        candidates.append(Candidate(
+    return swept
+
+
+def _chosen_for_refinement(swept, null):
+    """Names of the hypotheses refined: the ``REFINED_HYPOTHESES`` cheapest after the sweep, and every
+    one whose signature families hold ``MATCH_SHARE`` of the null's excess (so that an effect the
+    sweep started badly cannot be missed)."""
+    names = {h.name for _, h, _, _ in swept[:REFINED_HYPOTHESES]}
+    names.update(h.name for _, h, _, _ in swept if h.kind == 'effect' and _signature_share(h, null) >= MATCH_SHARE)
+    return names
+
+
+class _Judge:
+    """Turns swept or refined hypotheses into Candidates, with the evidence the verdict weighs."""
+
+    def __init__(self, problem, null, before, floors, n_cond):
+        self.problem, self.null, self.before, self.floors, self.n_cond = problem, null, before, floors, n_cond
+        comparison = problem.comparison
+        self.window_null_cost = problem.residual(None, 'window').total_cost(problem.centres())
+        self.n_window = comparison.evaluate(problem.model, span='window')[0].dof
+
+    def refined(self, hypothesis, values, n_sweep):
+        problem, null = self.problem, self.null
+        share = _signature_share(hypothesis, null)
+        turns = START_TURNS if share >= MATCH_SHARE else 1
+        fit, n_fit = problem.fit(hypothesis, _starts(hypothesis, values, turns))
+        model, chain = problem.build(hypothesis, fit.values)
+        after_eval = problem.comparison.evaluate(model, chain)[0]
+        k = _n_parameters(hypothesis)
+        delta_bic = null.cost - (fit.cost + fit.prior_cost) - k * math.log(null.n_data)
+        after = _errors(after_eval, self.n_cond)
+        families = family_chi2(after_eval, problem.comparison)
+        labels = _labels(hypothesis)
+        signature_null, signature_after = _excess(null.families, labels), _excess(families, labels)
+        shifts = {p.name: abs(p.prior_residual(fit.values[p.name])) for p in problem.nuisance}
+        judged = {
+            'signature_families': list(labels),
+            'signature_share': share,
+            'signature_explained': (1.0 - signature_after / signature_null) if signature_null > 0 else 0.0,
+            'signature_above_floor': any(f['above_floor'] for f in null.families if f['family'] in labels),
+            'nuisance_shift_sd': shifts,
+            'raised': _raised(self.before, after, self.floors),
+            'remainder': [f for f in families if f['above_floor']][:4],
+            'forms': {p.name: _form_value(p, fit.values[p.name]) for p in hypothesis.free + problem.forms
+                      if p.kind == 'form'},
+        }
+        own = {p.name: fit.values[p.name] for p in hypothesis.free}
+        nuisance = {p.name: fit.values[p.name] for p in problem.nuisance}
+        nuisance['mesh_phase_rad'] = after_eval.mesh_phase_rad  # the candidate's own: an effect at mesh orders moves it
+        fitted = _with_chain(model, chain, judged['forms'])
+        return Candidate(
             kind=hypothesis.kind, name=hypothesis.name, parameters=_reported(hypothesis, own),
-            uncertainty={p.name: uncertainty.get(p.name) for p in hypothesis.free}, nuisance=nuisance,
-            nuisance_uncertainty=nuisance_sd,
-            error_before=before, error_after=after, explained_fraction=explained, delta_bic=delta_bic,
-            n_parameters=k, evidence='', eligible=eligible, n_replays=n_rep, model=fitted))
-    candidates.sort(key=lambda c: (not c.refined, -c.delta_bic))
-    candidates = [replace(c, evidence=_evidence(c, hypotheses, comparison, null_eval)) for c in candidates]
-    families = family_chi2(null_eval, comparison)
-    verdict = _verdict(candidates, families, settings)
-    if verdict['kind'] == 'unexplained':
-        verdict = _pointers(verdict, residual_map.locate(null_eval, comparison, families), candidates)
-    conditions = tuple(_condition_row(comparison, base_eval, null_eval, i) for i in range(n_cond))
-    words = _words(comparison, null_eval, families, verdict, measurement)
-    return Diagnosis(conditions=conditions, candidates=tuple(candidates), verdict=verdict,
-                     residual_to_floor_ratio=null_eval.ratio, families=tuple(families), words=words,
-                     warnings=tuple(measurement.warnings) + tuple(comparison.warnings),
-                     n_simulations=comparison.n_replays,
-                     mesh_phase_rad=_verdict_mesh_phase(candidates, verdict, null_eval),
-                     settings={'calibrated': settings['calibrated'], 'tolerance': settings['tolerance'],
-                               'accel_gain_sd': settings['accel_gain_sd'], 'chain': chain.source})
+            uncertainty={p.name: fit.uncertainty.get(p.name) for p in hypothesis.free}, nuisance=nuisance,
+            nuisance_uncertainty={p.name: fit.uncertainty.get(p.name) for p in problem.nuisance},
+            error_before=self.before, error_after=after,
+            explained_fraction=_explained(null.evaluation.chi2, after_eval.chi2, null.evaluation.dof),
+            delta_bic=delta_bic, n_parameters=k, evidence='', eligible=_eligible(delta_bic, judged),
+            n_replays=n_sweep + n_fit, model=fitted, judged=judged)
+
+    def swept(self, hypothesis, values, cost, n_sweep):
+        problem = self.problem
+        k = _n_parameters(hypothesis)
+        own = {p.name: values[p.name] for p in hypothesis.free}
+        return Candidate(
+            kind=hypothesis.kind, name=hypothesis.name, parameters=_reported(hypothesis, own),
+            uncertainty={p.name: None for p in hypothesis.free},
+            nuisance=dict({p.name: values[p.name] for p in problem.nuisance},
+                          mesh_phase_rad=self.null.evaluation.mesh_phase_rad),
+            nuisance_uncertainty={p.name: None for p in problem.nuisance},
+            error_before=self.before, error_after=None,
+            explained_fraction=_explained(self.window_null_cost, cost, self.n_window),
+            delta_bic=self.window_null_cost - cost - k * math.log(self.n_window), n_parameters=k, evidence='',
+            eligible=False, n_replays=n_sweep, model=problem.build(hypothesis, values)[0],
+            judged={'signature_families': list(_labels(hypothesis)),
+                    'signature_share': _signature_share(hypothesis, self.null)})
+
+
+def _labels(hypothesis):
+    return signature_families(hypothesis.effect_cls) if hypothesis.effect_cls is not None else ('mesh harmonics',)
+
+
+def _n_parameters(hypothesis):
+    """Fitted parameters of a hypothesis (a form is a choice, not a fitted value)."""
+    return len([p for p in hypothesis.free if p.kind != 'form'])
+
+
+def _form_value(parameter, value):
+    """A form as reported: a chain form by its name, an effect's by its index."""
+    return CHAIN_FORMS[parameter.name][int(value)] if parameter.name in CHAIN_FORMS else int(value)
+
+
+def _with_chain(model, chain, forms):
+    """The fitted model carrying its chain, the chain forms it chose marked determined in its calibration."""
+    chosen = {k: v for k, v in forms.items() if k in CHAIN_FORMS}
+    if not chosen:
+        return model
+    calibration = dict(model.calibration or {})
+    calibration['forms'] = dict(calibration.get('forms') or {}, **{
+        k: {'value': v, 'determined': True, 'why': 'chosen by the diagnosis that fitted this model'}
+        for k, v in chosen.items()})
+    return model.with_sensors(chain.to_dict(), calibration)
+
+
+def _eligible(delta_bic, judged):
+    """May this refined candidate be the verdict (docs/diagnosis.md, "Verdict")?"""
+    return bool(delta_bic >= EVIDENCE_THRESHOLD and judged['signature_above_floor']
+                and judged['signature_explained'] >= MOST_EXPLAINED
+                and max(judged['nuisance_shift_sd'].values(), default=0.0) <= NUISANCE_LIMIT_SD)
+
+
+def _explained(chi2_before, chi2_after, dof):
+    """Share of the chi-square above its floor (= dof) that a hypothesis removes."""
+    excess = chi2_before - dof
+    if excess <= 0.0:
+        return 0.0
+    return float(min(max((chi2_before - chi2_after) / excess, -10.0), 1.0))
 
 
 def _verdict_mesh_phase(candidates, verdict, null_eval):
@@ -498,16 +714,8 @@ def _reported(hypothesis, own):
     out = {}
     for p in hypothesis.free:
         v = own[p.name]
-        out[p.name] = int(v) if p.kind == 'integer' else float(v)
+        out[p.name] = int(v) if p.kind in ('integer', 'form') else float(v)
     return out
-
-
-def _explained(chi2_before, chi2_after, dof):
-    """Share of the chi-square above its floor (= dof) that a hypothesis removes."""
-    excess = chi2_before - dof
-    if excess <= 0.0:
-        return 0.0
-    return float(min(max((chi2_before - chi2_after) / excess, -10.0), 1.0))
 
 
 def _suspect_wheel_teeth(evaluation, comparison, n_teeth=2):
@@ -530,30 +738,71 @@ def _with_tooth_guesses(hypothesis, teeth):
 
 
 def _verdict(candidates, families, settings):
-    """Decision from the evidence of the refined candidates and the residual's families."""
-    eligible = [c for c in candidates if c.refined and c.eligible and c.delta_bic >= EVIDENCE_THRESHOLD]
+    """Decision from the evidence of the refined candidates and the residual's families.
+
+    The verdict is the eligible candidate (:func:`_eligible`: delta BIC, its signature above the
+    floor and mostly explained in the sensor that sees each of its orders best, the nuisances
+    within ``NUISANCE_LIMIT_SD`` of their priors) with the largest delta BIC. What it leaves is
+    stated: the share of its signature's excess it explains, the families still above the floor,
+    and compare's errors it raises (the bench's form of the effect differs from the model's).
+    """
+    eligible = [c for c in candidates if c.refined and c.eligible]
     if eligible:
         best = max(eligible, key=lambda c: c.delta_bic)
+        remainder = _remainder_words(best)
         if best.kind == 'calibration':
             return {'kind': 'calibration_error', 'effect': best.name,
+                    'explained_fraction': best.judged['signature_explained'], 'remainder': remainder,
                     'text': 'calibration error: the bench values do not fit this run (delta BIC %.0f, no effect '
                             'does better); %s' % (best.delta_bic, 'calibrate on a healthy run of this bench '
                                                   '(gear-bench calibrate) and diagnose again' if not
                                                   settings['calibrated'] else 'the bench changed since its '
                                                   'calibration: recalibrate on a healthy run')}
         return {'kind': 'missing_effect', 'effect': best.name,
-                'text': 'missing effect: %s (delta BIC %.0f for %d parameter(s); DTE RMS error %.3g -> %.3g m)' % (
+                'explained_fraction': best.judged['signature_explained'], 'remainder': remainder,
+                'text': 'missing effect: %s (delta BIC %.0f for %d parameter(s); DTE RMS error %.3g -> %.3g m)%s' % (
                     best.name, best.delta_bic, best.n_parameters, best.error_before['dte_rms_m'],
-                    best.error_after['dte_rms_m'])}
+                    best.error_after['dte_rms_m'], '; ' + '; '.join(remainder) if remainder else '')}
     above = [f for f in families if f['above_floor']]
     if not above:
         return {'kind': 'no_missing_effect', 'effect': None,
                 'text': 'no missing effect found: no hypothesis earns its parameters and every order family '
                         'of the residual is at its floor'}
     return {'kind': 'unexplained', 'effect': None,
-            'text': 'the residual is above its floor at %s, but no catalogue effect or recalibration explains '
-                    'it with delta BIC >= %.0f' % (', '.join('%s (z %.1f)' % (f['family'], f['z_score'])
-                                                             for f in above[:4]), EVIDENCE_THRESHOLD)}
+            'text': 'the residual is above its floor at %s, but no single catalogue effect or recalibration '
+                    'mostly explains it' % ', '.join('%s (z %.1f)' % (f['family'], f['z_score']) for f in above[:4])}
+
+
+_ERROR_NAMES = {'dte_rms_m': ('DTE', 'm'), 'accel_rms_m_s2': ('acceleration', 'm/s^2')}
+
+
+def _remainder_words(candidate):
+    """What the verdict's candidate leaves: its share of its signature, the rest, the errors it raises."""
+    judged = candidate.judged
+    labels = judged['signature_families']
+    words = []
+    explained = judged['signature_explained']
+    own_rest = [f for f in judged['remainder'] if f['family'] in labels]
+    other = [f for f in judged['remainder'] if f['family'] not in labels]
+    form = False
+    if explained < FULLY_EXPLAINED or own_rest:
+        words.append('it explains %.0f %% of the excess in its signature (%s); %s' % (
+            100 * explained, ', '.join(labels), 'the rest stays at %s' % ', '.join(
+                '%s (z %.1f)' % (f['family'], f['z_score']) for f in own_rest) if own_rest else
+            'the rest is below the floor'))
+        form = True
+    for key in judged['raised']:
+        name, unit = _ERROR_NAMES[key]
+        words.append('it raises compare\'s %s error %.3g -> %.3g %s' % (
+            name, candidate.error_before[key], candidate.error_after[key], unit))
+        form = True
+    if form:
+        words.append('the bench\'s form of this effect differs from the model\'s (docs/effects.md, "Forms")')
+    if other:
+        words.append('also above the floor, outside its signature: %s (another effect: add this one '
+                     '(--write) and diagnose again)' % ', '.join('%s (z %.1f)' % (f['family'], f['z_score'])
+                                                                for f in other))
+    return words
 
 
 def _jsonable(value):
@@ -618,7 +867,7 @@ def _load_words(comparison, candidate, hypotheses):
         ' and '.join('%g' % v for v in loads), hyp.load_scaling)
 
 
-def _evidence(candidate, hypotheses, comparison, null_eval):
+def _evidence(candidate, hypotheses, comparison):
     """The evidence for a candidate, in words."""
     c = candidate
     fitted = ', '.join(_format_value(k, v, c.uncertainty.get(k)) for k, v in c.parameters.items())
@@ -631,8 +880,13 @@ def _evidence(candidate, hypotheses, comparison, null_eval):
                  'error %.3g -> %.3g m, acceleration %.3g -> %.3g m/s^2' % (
                      c.delta_bic, c.n_parameters, 100 * c.explained_fraction, c.error_before['dte_rms_m'],
                      c.error_after['dte_rms_m'], c.error_before['accel_rms_m_s2'], c.error_after['accel_rms_m_s2'])]
+        j = c.judged
+        words.append('%.0f %% of its signature\'s excess explained (%s, %.0f %% of the whole excess)' % (
+            100 * j['signature_explained'], ', '.join(j['signature_families']), 100 * j['signature_share']))
+        if j['forms']:
+            words.append('forms: ' + ', '.join('%s = %s' % kv for kv in j['forms'].items()))
         if not c.eligible:
-            words.append('NOT a verdict: it raises compare\'s DTE or acceleration error on the whole bag')
+            words.append('NOT a verdict: ' + _why_not(c))
     hyp = next(h for h in hypotheses if h.name == c.name)
     words.append('signature: %s%s' % (hyp.signature, '' if hyp.load_scaling is None else
                                       ' (load scaling: %s)' % hyp.load_scaling))
@@ -640,6 +894,23 @@ def _evidence(candidate, hypotheses, comparison, null_eval):
     if load:
         words.append(load)
     return '; '.join(words)
+
+
+def _why_not(candidate):
+    """Why a refined candidate is not eligible, in words (:func:`_eligible`)."""
+    j = candidate.judged
+    reasons = []
+    if candidate.delta_bic < EVIDENCE_THRESHOLD:
+        reasons.append('delta BIC below %.0f' % EVIDENCE_THRESHOLD)
+    if not j['signature_above_floor']:
+        reasons.append('its signature families are at their floor')
+    elif j['signature_explained'] < MOST_EXPLAINED:
+        reasons.append('it explains only %.0f %% of its signature\'s excess' % (100 * j['signature_explained']))
+    dragged = ['%s %.1f sd' % (k, v) for k, v in j['nuisance_shift_sd'].items() if v > NUISANCE_LIMIT_SD]
+    if dragged:
+        reasons.append('it drags the nuisances beyond %.0f sd of their priors (%s)' % (NUISANCE_LIMIT_SD,
+                                                                                     ', '.join(dragged)))
+    return '; '.join(reasons)
 
 
 def _words(comparison, null_eval, families, verdict, measurement):

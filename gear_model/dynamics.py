@@ -56,19 +56,24 @@ import math
 import numpy as np
 from numba import njit
 
+from gear_model.model import TOOTH_WINDOW_RAMP
 from gear_model.parameters import ParameterError
 
 __all__ = ['CHANNELS', 'SimulationResult', 'PlantStepper', 'simulate', 'OMEGA_H_MAX',
-           'BRAKE_SPEED_SCALE_RAD_S', 'FRICTION_REGULARISATION_M_S', 'DEFAULT_SPEED_LOOP_BANDWIDTH_HZ', 'STATE_KEYS']
+           'BRAKE_SPEED_SCALE_RAD_S', 'FRICTION_REGULARISATION_M_S', 'DEFAULT_SPEED_LOOP_BANDWIDTH_HZ', 'STATE_KEYS',
+           'DRIVE_LOOPS']
 
 #: Per-sample output channels (docs/design.md), column order of PlantStepper.advance.
 #: contact_state: +1 driving flank, 0 separated (inside the backlash), -1 back flank;
 #: motor_angle = pinion_angle unless input_shaft_compliance is on; dte_accel is the mesh
-#: acceleration as the DAQ samples it (mean over +-1 sample, PlantStepper._sampled_acceleration).
+#: acceleration as the DAQ samples it (mean over +-1 sample, PlantStepper._sampled_acceleration);
+#: deflection_accel the same of the mesh deflection ``dte - e`` (the transmission error's own
+#: motion taken out: what an accelerometer responding to the elastic deflection sees);
+#: dte_accel_point the mesh acceleration at the sample instant (a DAQ without anti-aliasing).
 CHANNELS = ('pinion_angle[rad]', 'wheel_angle[rad]', 'pinion_speed[rad/s]',
             'wheel_speed[rad/s]', 'motor_angle[rad]', 'dte[m]', 'dte_accel[m/s^2]',
             'mesh_force[N]', 'mesh_stiffness[N/m]', 'contact_state[-]',
-            'input_torque[N*m]', 'output_torque[N*m]')
+            'input_torque[N*m]', 'output_torque[N*m]', 'deflection_accel[m/s^2]', 'dte_accel_point[m/s^2]')
 
 #: State vector entries (get_state / set_state keys).
 STATE_KEYS = ('pinion_angle_rad', 'wheel_angle_rad', 'pinion_speed_rad_s', 'wheel_speed_rad_s',
@@ -89,7 +94,7 @@ DEFAULT_SPEED_LOOP_BANDWIDTH_HZ = 20.0
 # indices of the packed parameter vector
 (_RB1, _RB2, _INV_I1, _INV_I2, _INV_IM, _KS, _CS, _MOTOR, _START, _INV_PITCH, _PITCH,
  _ENGAGE, _INV_STEP, _NK, _CM, _HB, _MU, _L0, _LOA, _INV_BRAKE_W, _KP, _KI, _KII, _RIGID, _DTE0,
- _INV_VREG, _TOOTH, _NPAIR, _INV_NPAIR, _INV_RB1, _NPAR) = range(31)
+ _INV_VREG, _TOOTH, _NPAIR, _INV_NPAIR, _INV_RB1, _MSHARE, _TWIST, _WIN_LO, _WIN_HI, _WIN_RAMP, _NPAR) = range(36)
 # columns of the packed transmission-error table
 (_TE_BASIS, _TE_BASE, _TE_K, _TE_AD, _TE_CD, _TE_SD, _TE_AB, _TE_CB, _TE_SB, _TE_SHIFT,
  _TE_GROUP, _TE_NCOL) = range(12)
@@ -123,7 +128,16 @@ def _stiffness(th1, w1, w2, P, kp, ftab):
                 ir -= ftab.shape[0]
             elif ir < 0:
                 ir += ftab.shape[0]
-            k *= ftab[ir]
+            f = ftab[ir]
+            if P[_WIN_LO] > 0.0 or P[_WIN_HI] < P[_ENGAGE]:
+                # the factor acts over a window of the engagement, ramped at its inner edges
+                w = 1.0
+                if P[_WIN_LO] > 0.0:
+                    w = min(max((phi - P[_WIN_LO]) / P[_WIN_RAMP] + 0.5, 0.0), 1.0)
+                if P[_WIN_HI] < P[_ENGAGE]:
+                    w *= min(max((P[_WIN_HI] - phi) / P[_WIN_RAMP] + 0.5, 0.0), 1.0)
+                f = 1.0 - (1.0 - f) * w
+            k *= f
         ktot += k
         if P[_MU] > 0.0:
             l1 = P[_L0] + P[_RB1] * phi
@@ -229,11 +243,17 @@ def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref,
     else:
         tout = load * math.tanh(xb)
     motor = P[_MOTOR] > 0.0
-    # the loop's angle: the motor's, else the pinion's minus its share of the mesh deflection
-    # (_RIGID = 0 on the bench; with angle_lock the rigid-body angle, which the mesh force
-    # does not move, so the loop does not damp the mesh vibration)
-    th_c = thm if motor else th1 - P[_RIGID] * (dte - P[_DTE0])
-    w_c = wm if motor else w1 - P[_RIGID] * ddte
+    # the loop's angle: the pinion's minus its share of the mesh deflection (_RIGID = 0 on the
+    # bench; with angle_lock the rigid-body angle, which the mesh force does not move, so the loop
+    # does not damp the mesh vibration); with the motor DOF on the bench the motor's (_MSHARE = 1)
+    # or the pinion's (drive_loop 'pinion', _MSHARE = 0); with angle_lock the drive train's
+    # rigid-body angle (motor and pinion by their inertias, the static twist drive/k_s taken
+    # out), which the shaft mode does not move either
+    th_c = th1 - P[_RIGID] * (dte - P[_DTE0])
+    w_c = w1 - P[_RIGID] * ddte
+    if motor:
+        th_c = P[_MSHARE] * (thm - P[_TWIST] * drive) + (1.0 - P[_MSHARE]) * th_c
+        w_c = P[_MSHARE] * wm + (1.0 - P[_MSHARE]) * w_c
     tdrive = drive
     if loop:
         tdrive += P[_KP] * (wref - w_c) + P[_KI] * (thref0 + wref * t_rel - th_c) + P[_KII] * ierr
@@ -268,7 +288,10 @@ def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out)
         tr0 = thref[0]
         ie = thref[1]
         # angle error of the loop's angle at the sample start (integral action of the angle lock)
-        err0 = tr0 - (thm if P[_MOTOR] > 0.0 else th1 - P[_RIGID] * (rb1 * th1 - rb2 * th2 - P[_DTE0]))
+        err0 = th1 - P[_RIGID] * (rb1 * th1 - rb2 * th2 - P[_DTE0])
+        if P[_MOTOR] > 0.0:
+            err0 = P[_MSHARE] * (thm - P[_TWIST] * d) + (1.0 - P[_MSHARE]) * err0
+        err0 = tr0 - err0
         ns = n_sub
         if abs(w2 * P[_INV_BRAKE_W]) < BRAKE_LINEAR_LIMIT:
             # near standstill the brake is a stiff viscous term, rate load/(0.5 rad/s I2):
@@ -323,12 +346,20 @@ def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out)
     y[4] = thm
     y[5] = wm
 
-def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, angle_lock=False):
+#: Where the drive's speed loop may close when the input shaft is compliant (a bench form): on the
+#: motor (its own encoder, the servo's usual loop) or on the pinion side of the shaft (a speed
+#: pickup on the reducer output / torque-meter shaft).
+DRIVE_LOOPS = ('motor', 'pinion')
+
+
+def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, angle_lock=False, drive_loop='motor'):
     """Kernel inputs of a PlantSpec: (P tuple, pair table, tooth-factor table, TE table).
 
     P is a tuple (not an array) so numba keeps the constants in registers.
     ``angle_lock`` gives the speed loop integral action on the angle error
-    (triple pole at the loop bandwidth; module docstring).
+    (triple pole at the loop bandwidth; module docstring). ``drive_loop``
+    (:data:`DRIVE_LOOPS`): the angle the bench's loop follows with a compliant
+    input shaft (with ``angle_lock`` the drive train's rigid-body angle).
 
     The tooth-factor table is indexed by ``j mod (z1*z2/gcd)``: pair j uses pinion
     tooth j mod z1 and wheel tooth j mod z2 (docs/design.md).
@@ -358,20 +389,30 @@ def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, ang
     omega_c = 2.0 * math.pi * speed_loop_bandwidth_hz
     i_eq = spec.pinion_inertia_kg_m2 + spec.wheel_inertia_kg_m2 * (g.z1 / g.z2) ** 2 \
         + spec.motor_inertia_kg_m2
+    if drive_loop not in DRIVE_LOOPS:
+        raise ParameterError('drive_loop', drive_loop, 'one of ' + ', '.join(DRIVE_LOOPS))
+    P[_MSHARE] = 1.0 if drive_loop == 'motor' else 0.0
     if angle_lock:
         P[_KP], P[_KI], P[_KII] = i_eq * 3.0 * omega_c, i_eq * 3.0 * omega_c ** 2, i_eq * omega_c ** 3
-        if not motor:
-            # rigid-body angle theta1 - kappa (dte - dte0) / rb1, kappa = I2 r^2 / (I1 + I2 r^2), r = rb1/rb2
-            r2 = (g.rb1 / g.rb2) ** 2
-            kappa = spec.wheel_inertia_kg_m2 * r2 / (spec.pinion_inertia_kg_m2 + spec.wheel_inertia_kg_m2 * r2)
-            P[_RIGID] = kappa / g.rb1
-            P[_DTE0] = spec.half_backlash_m + spec.input_torque_nm / (g.rb1 * spec.mean_stiffness_n_m)
+        # rigid-body angle theta1 - kappa (dte - dte0) / rb1, kappa = I2 r^2 / (I1 + I2 r^2), r = rb1/rb2
+        r2 = (g.rb1 / g.rb2) ** 2
+        kappa = spec.wheel_inertia_kg_m2 * r2 / (spec.pinion_inertia_kg_m2 + spec.wheel_inertia_kg_m2 * r2)
+        P[_RIGID] = kappa / g.rb1
+        P[_DTE0] = spec.half_backlash_m + spec.input_torque_nm / (g.rb1 * spec.mean_stiffness_n_m)
+        if motor:
+            # drive train rigid-body angle: motor and pinion side (I_p = I1 + I2 (z1/z2)^2) by inertia
+            i_p = spec.pinion_inertia_kg_m2 + spec.wheel_inertia_kg_m2 * (g.z1 / g.z2) ** 2
+            P[_MSHARE] = spec.motor_inertia_kg_m2 / (spec.motor_inertia_kg_m2 + i_p)
+            P[_TWIST] = 1.0 / spec.shaft_stiffness_n_m_per_rad if spec.shaft_stiffness_n_m_per_rad > 0 else 0.0
     else:
         P[_KP], P[_KI] = i_eq * 2.0 * omega_c, i_eq * omega_c ** 2
     npair = g.z1 * g.z2 // math.gcd(g.z1, g.z2)
     j = np.arange(npair)
     ftab = spec.pinion_tooth_factor[j % g.z1] * spec.wheel_tooth_factor[j % g.z2]
     P[_TOOTH] = 0.0 if np.all(ftab == 1.0) else 1.0
+    start, end = spec.tooth_factor_window
+    P[_WIN_LO], P[_WIN_HI] = start * spec.engagement_rad, end * spec.engagement_rad
+    P[_WIN_RAMP] = TOOTH_WINDOW_RAMP * spec.engagement_rad
     P[_NPAIR], P[_INV_NPAIR] = npair, 1.0 / npair
     te = _pack_transmission_error(spec.transmission_error, g.z1)
     return tuple(float(v) for v in P), kp, np.ascontiguousarray(ftab, dtype=float), te
@@ -553,8 +594,11 @@ class PlantStepper:
 
     def __init__(self, model, sample_rate_hz=50_000, input_torque_nm=5.0, pinion_speed_rpm=600.0,
                  substeps=None, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
-                 initial_pinion_angle_rad=0.0, angle_lock=False):
+                 initial_pinion_angle_rad=0.0, angle_lock=False, drive_loop='motor'):
         self.model = model
+        if drive_loop not in DRIVE_LOOPS:
+            raise ParameterError('drive_loop', drive_loop, 'one of ' + ', '.join(DRIVE_LOOPS))
+        self.drive_loop = drive_loop
         self.sample_rate_hz = _number('sample_rate_hz', sample_rate_hz, 1.0, 1e7, 'Hz')
         self.speed_loop_bandwidth_hz = _number('speed_loop_bandwidth_hz', speed_loop_bandwidth_hz,
                                                0.1, 1000.0, 'Hz')
@@ -565,6 +609,7 @@ class PlantStepper:
         self.angle_lock = bool(angle_lock)
         self._thref = np.zeros(2)       # [reference angle, integral of the angle error]
         self._v_last = None             # mesh speed at the last output sample (sampled acceleration)
+        self._u_last = None             # mesh deflection speed at the last output sample
         self._loop_on = False
         self.set_operating_point(input_torque_nm, pinion_speed_rpm)
         omega1 = self.pinion_speed_rpm * math.pi / 30.0
@@ -578,7 +623,7 @@ class PlantStepper:
         self.input_torque_nm = self.spec.input_torque_nm
         self.pinion_speed_rpm = self.spec.pinion_speed_rpm
         self._P, self._kp, self._ftab, self._te = pack_spec(self.spec, self.speed_loop_bandwidth_hz,
-                                                            self.angle_lock)
+                                                            self.angle_lock, self.drive_loop)
         self.substeps = self._fixed_substeps or substeps_for(
             self.spec, self.sample_rate_hz, self.speed_loop_bandwidth_hz)
 
@@ -589,6 +634,7 @@ class PlantStepper:
         state['speed_reference_angle_rad'] = float(self._thref[0])
         state['angle_error_integral_rad_s'] = float(self._thref[1])
         state['last_mesh_speed_m_s'] = self._v_last      # None at the start of a run
+        state['last_deflection_speed_m_s'] = self._u_last
         state['speed_loop_on'] = self._loop_on
         state['time_s'] = self.time_s
         return state
@@ -596,7 +642,7 @@ class PlantStepper:
     def set_state(self, state):
         """Restore a state from :meth:`get_state` (unknown keys raise ParameterError)."""
         known = set(STATE_KEYS) | {'speed_reference_angle_rad', 'angle_error_integral_rad_s', 'speed_loop_on',
-                                   'time_s', 'last_mesh_speed_m_s'}
+                                   'time_s', 'last_mesh_speed_m_s', 'last_deflection_speed_m_s'}
         for key in state:
             if key not in known:
                 raise ParameterError('state.' + str(key), state[key], 'one of ' + ', '.join(sorted(known)))
@@ -614,6 +660,9 @@ class PlantStepper:
         # the sampled acceleration's memory: given, or none (a new state is a new start)
         last = state.get('last_mesh_speed_m_s')
         self._v_last = None if last is None else _number('state.last_mesh_speed_m_s', last, -1e6, 1e6, 'm/s')
+        last = state.get('last_deflection_speed_m_s', last)
+        self._u_last = None if last is None else _number('state.last_deflection_speed_m_s', last, -1e6, 1e6,
+                                                         'm/s')
 
     def warm_up(self):
         """Load (or compile) the numba kernel now, on a copy of the state: the state is unchanged.
@@ -658,7 +707,9 @@ class PlantStepper:
             wref = _per_sample('speed_reference_rad_s', speed_reference_rad_s, n,
                                -_SPEED_LIMIT_RAD_S, _SPEED_LIMIT_RAD_S, 'rad/s')
             if not self._loop_on:
-                self._thref[0] = self._y[4] if self.spec.motor_inertia_kg_m2 > 0.0 else self._y[0]
+                # the loop's angle: the motor's on the bench, about the pinion's with angle_lock (pack_spec)
+                motor = self.spec.motor_inertia_kg_m2 > 0.0 and not self.angle_lock and self.drive_loop == 'motor'
+                self._thref[0] = self._y[4] if motor else self._y[0]
                 self._thref[1] = 0.0
                 self._loop_on = True
         out = np.empty((n, len(CHANNELS)))
@@ -673,7 +724,8 @@ class PlantStepper:
 
     def _sampled_acceleration(self, out):
         """``dte_accel`` as the DAQ samples it: the mean over +-1 sample, ``(v[s+1] - v[s-1]) / 2 dt``
-        of the mesh speed ``v = rb1 w1 - rb2 w2``.
+        of the mesh speed ``v = rb1 w1 - rb2 w2``; ``deflection_accel`` the same of the
+        deflection speed ``v - de/dt`` (the flank in contact; the driving flank when separated).
 
         A point sample of the mesh acceleration would alias its high mesh harmonics (the
         stiffness table's kinks give corners): at 600 rpm the 238th, at 49.98 kHz, folds onto
@@ -686,17 +738,33 @@ class PlantStepper:
         g = self.spec.geometry
         v = g.rb1 * out[:, 2] - g.rb2 * out[:, 3]
         v_end = g.rb1 * self._y[2] - g.rb2 * self._y[3]
+        out[:, 13] = out[:, 6]          # the kernel's value at the sample instant
+        out[:, 6], self._v_last = self._sampled_derivative(v, v_end, self._v_last)
+        if not self.spec.transmission_error:
+            out[:, 12], self._u_last = out[:, 6], self._v_last
+            return
+        spec = self.spec
+        rate = spec.transmission_error_rate_m_s(out[:, 0], out[:, 1], out[:, 2], out[:, 3])
+        back = out[:, 9] < 0.0
+        if np.any(back):
+            rate[back] = spec.transmission_error_rate_m_s(out[back, 0], out[back, 1], out[back, 2], out[back, 3],
+                                                          'back')
+        flank = 'back' if out[-1, 9] < 0.0 else 'drive'
+        rate_end = float(spec.transmission_error_rate_m_s(self._y[0], self._y[1], self._y[2], self._y[3], flank))
+        out[:, 12], self._u_last = self._sampled_derivative(v - rate, v_end - rate_end, self._u_last)
+
+    def _sampled_derivative(self, v, v_end, v_last):
+        """``(v[s+1] - v[s-1]) / 2 dt`` (one-sided at a run's first sample) and the new last value."""
         fs = self.sample_rate_hz
         after = np.append(v[1:], v_end)
-        if self._v_last is None:
+        if v_last is None:
             before = np.concatenate([[v[0]], v[:-1]])
             scale = np.full(v.size, 0.5 * fs)
             scale[0] = fs
         else:
-            before = np.concatenate([[self._v_last], v[:-1]])
+            before = np.concatenate([[v_last], v[:-1]])
             scale = 0.5 * fs
-        out[:, 6] = (after - before) * scale
-        self._v_last = float(v[-1])
+        return (after - before) * scale, float(v[-1])
 
 
 def simulate(model, duration_s, pinion_speed_rpm, input_torque_nm, sample_rate_hz=50_000, *,

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-__all__ = ['FreeParameter', 'Fit', 'CachedResidual', 'sweep', 'refine', 'fit', 'IDENTIFIED_SD_RATIO']
+__all__ = ['FreeParameter', 'Fit', 'CachedResidual', 'sweep', 'choose_forms', 'refine', 'fit', 'IDENTIFIED_SD_RATIO']
 
 #: A parameter with a prior counts as identified when the data shrink its sd below this share of the prior's.
 IDENTIFIED_SD_RATIO = 0.5
@@ -39,7 +39,9 @@ class FreeParameter:
     lower, upper : float
         Search range (physical units).
     kind : str
-        ``'continuous'``, ``'phase'`` (periodic, 2 pi) or ``'integer'``.
+        ``'continuous'``, ``'phase'`` (periodic, 2 pi), ``'integer'`` (an index, e.g. a
+        tooth) or ``'form'`` (which of an effect's forms, an index: swept last, at the
+        values the other parameters swept to, and held by the least squares).
     log_scale : bool
         Fit ``log(value)`` (ranges spanning a factor or decades).
     guesses : tuple
@@ -68,7 +70,7 @@ class FreeParameter:
         64), phases over 6, others over 5 levels (5 per decade on a log axis over a decade)."""
         if self.guesses:
             return np.asarray(self.guesses, dtype=float)
-        if self.kind == 'integer':
+        if self.kind in ('integer', 'form'):
             values = np.arange(math.ceil(self.lower), math.floor(self.upper) + 1)
             if values.size > 64:
                 values = np.unique(np.linspace(values[0], values[-1], 64).round())
@@ -101,7 +103,7 @@ class FreeParameter:
         if self.kind == 'phase':
             return self.lower
         value = self.from_unit(0.5)
-        return int(round(value)) if self.kind == 'integer' else value
+        return int(round(value)) if self.kind in ('integer', 'form') else value
 
 
 @dataclass(frozen=True)
@@ -173,7 +175,8 @@ def sweep(residual, start=None):
     """Coarse coordinate sweep: integers over their values, phases over 6, others over 5 levels.
 
     Each parameter's best value is kept before the next one is swept
-    (integers first, then phases, then the rest).
+    (integers first, then phases, then the rest, then the forms: which form
+    fits is judged at amplitudes that already fit).
 
     Parameters
     ----------
@@ -188,21 +191,35 @@ def sweep(residual, start=None):
     values = dict(start or {})
     for p in residual.free:
         values.setdefault(p.name, p.start())
-        if p.kind == 'integer':
+        if p.kind in ('integer', 'form'):
             values[p.name] = int(round(values[p.name]))
-    for kind in ('integer', 'phase', 'continuous'):
+    for kind in ('integer', 'phase', 'continuous', 'form'):
         for p in (q for q in residual.free if q.kind == kind):
             trials = []
             for g in p.grid():
                 trial = dict(values)
-                trial[p.name] = int(g) if kind == 'integer' else float(g)
+                trial[p.name] = int(g) if kind in ('integer', 'form') else float(g)
                 trials.append((residual.total_cost(trial), trial))
             values = min(trials, key=lambda t: t[0])[1]
     return values
 
 
+def choose_forms(residual, values):
+    """``values`` with each form parameter of ``residual`` set to its best choice (the others held).
+
+    A form is a discrete choice the least squares cannot move: it is chosen
+    before each refinement, at values that already fit (no replay where the
+    form only changes how the replay is compared, e.g. a chain form).
+    """
+    values = dict(values)
+    for p in (q for q in residual.free if q.kind == 'form'):
+        trials = [dict(values, **{p.name: int(g)}) for g in p.grid()]
+        values = min(trials, key=residual.total_cost)
+    return values
+
+
 def refine(residual, values, max_nfev=20, diff_step=0.005, loss='linear'):
-    """Bounded least squares from ``values`` on the smooth parameters (integers fixed).
+    """Bounded least squares from ``values`` on the smooth parameters (integers and forms fixed).
 
     Parameters
     ----------
@@ -224,7 +241,7 @@ def refine(residual, values, max_nfev=20, diff_step=0.005, loss='linear'):
     Fit
     """
     values = dict(values)
-    smooth = [p for p in residual.free if p.kind != 'integer']
+    smooth = [p for p in residual.free if p.kind not in ('integer', 'form')]
     if not smooth:
         cost, r = residual(values)
         return Fit(values, {p.name: None for p in residual.free}, {}, cost, 0.0, r.size,
@@ -257,14 +274,16 @@ def refine(residual, values, max_nfev=20, diff_step=0.005, loss='linear'):
     prior_cost = float(np.sum(sol.fun[r.size:] ** 2))
     k = len(smooth)
     scale = max(1.0, cost / max(r.size - k, 1))
-    try:
-        cov_u = np.linalg.inv(sol.jac.T @ sol.jac) * scale
-    except np.linalg.LinAlgError:
-        cov_u = np.full((k, k), np.inf)
+    cov_u = _covariance(sol.jac, sol.active_mask != 0) * scale
     sd_u = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
     uncertainty = {p.name: None for p in residual.free}
     sd_ratio, correlation = {}, {}
     for i, p in enumerate(smooth):
+        if not np.isfinite(sd_u[i]):
+            # on its search bound: the data push it beyond; no Gauss-Newton sd (None), not identified
+            if p.prior_sd is not None:
+                sd_ratio[p.name] = 1.0
+            continue
         if p.kind == 'phase':
             uncertainty[p.name] = sd_u[i] * 2 * np.pi
             continue
@@ -278,6 +297,23 @@ def refine(residual, values, max_nfev=20, diff_step=0.005, loss='linear'):
             denom = sd_u[i] * sd_u[j]
             correlation[p.name, q.name] = float(cov_u[i, j] / denom) if denom > 0 and np.isfinite(denom) else 0.0
     return Fit(values, uncertainty, correlation, cost, prior_cost, r.size, residual.n_evaluations, sd_ratio)
+
+
+def _covariance(jac, at_bound):
+    """Gauss-Newton covariance ``(J^T J)^-1`` of the parameters off their bounds (the rows of the
+    priors included); a parameter on a bound, or one the data do not inform, gets an infinite
+    variance and no correlation."""
+    k = jac.shape[1]
+    cov = np.full((k, k), np.nan)
+    cov[np.diag_indices(k)] = np.inf
+    free = np.flatnonzero(~np.asarray(at_bound, dtype=bool))
+    if free.size:
+        try:
+            sub = np.linalg.inv(jac[:, free].T @ jac[:, free])
+        except np.linalg.LinAlgError:
+            return cov
+        cov[np.ix_(free, free)] = sub
+    return cov
 
 
 def fit(residual_of_values, free, start=None, max_nfev=20, diff_step=0.005):

@@ -29,10 +29,28 @@ from gear_model.sensors import node_parameters
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError, default_config_path, load_parameters
 
-__all__ = ['PlantSpec', 'TransmissionErrorTerm', 'EffectSurface', 'GearPairModel', 'PAIR_TABLE_POINTS']
+__all__ = ['PlantSpec', 'TransmissionErrorTerm', 'EffectSurface', 'GearPairModel', 'PAIR_TABLE_POINTS',
+           'TOOTH_WINDOW_RAMP', 'tooth_window']
 
 #: Points of the uniform grid a non-uniform pair-stiffness table is resampled to (O(1) lookup).
 PAIR_TABLE_POINTS = 4096
+
+
+#: Width of the ramps at the edges of a tooth-factor window, as a share of the engagement.
+TOOTH_WINDOW_RAMP = 0.05
+
+
+def tooth_window(u, start, end):
+    """Weight of the tooth factors at engagement share ``u`` (0 at the start of contact, 1 at its end):
+    1 inside ``[start, end]``, ramped linearly over ``TOOTH_WINDOW_RAMP`` around each inner edge.
+
+    >>> float(tooth_window(0.25, 0.0, 0.5)), float(tooth_window(0.5, 0.0, 0.5)), float(tooth_window(0.75, 0.0, 0.5))
+    (1.0, 0.5, 0.0)
+    """
+    u = np.asarray(u, dtype=float)
+    rise = 1.0 if start <= 0.0 else np.clip((u - start) / TOOTH_WINDOW_RAMP + 0.5, 0.0, 1.0)
+    fall = 1.0 if end >= 1.0 else np.clip((end - u) / TOOTH_WINDOW_RAMP + 0.5, 0.0, 1.0)
+    return rise * fall
 
 
 @dataclass(frozen=True)
@@ -80,6 +98,10 @@ class PlantSpec:
         Pair engagement length and real start of contact relative to A [rad of pinion].
     pinion_tooth_factor, wheel_tooth_factor : ndarray
         Multipliers (z1,), (z2,) of the stiffness of pairs using that tooth.
+    tooth_factor_window : tuple
+        ``(start, end)`` share of a pair's engagement over which its tooth factors
+        act (``(0, 1)``: the whole engagement), edges ramped over
+        ``TOOTH_WINDOW_RAMP`` of the engagement.
     mean_stiffness_n_m : float
         k_m: mean total mesh stiffness over a mesh period (healthy teeth).
     damping_ratio : float
@@ -119,6 +141,7 @@ class PlantSpec:
     shaft_stiffness_n_m_per_rad: float = 0.0
     shaft_damping_n_m_s_per_rad: float = 0.0
     effects: tuple = ()
+    tooth_factor_window: tuple = (0.0, 1.0)
 
     # ---- derived quantities -------------------------------------------------
     @property
@@ -177,8 +200,8 @@ class PlantSpec:
             inside = (phi >= 0.0) & (phi < self.engagement_rad)
             k = np.interp(phi, self.pair_angle_rad, self.pair_stiffness_n_m)
             ji = j.astype(np.int64)
-            k = k * self.pinion_tooth_factor[ji % self.geometry.z1] \
-                * self.wheel_tooth_factor[ji % self.geometry.z2]
+            factor = self.pinion_tooth_factor[ji % self.geometry.z1] * self.wheel_tooth_factor[ji % self.geometry.z2]
+            k = k * (1.0 - (1.0 - factor) * tooth_window(phi / self.engagement_rad, *self.tooth_factor_window))
             total += np.where(inside, k, 0.0)
         return total
 
@@ -216,6 +239,19 @@ class PlantSpec:
             else:
                 e = e + term.amplitude_back_m * np.sin(term.multiplier * ang + term.phase_back_rad)
         return e
+
+    def transmission_error_rate_m_s(self, theta1_rad, theta2_rad, pinion_speed_rad_s, wheel_speed_rad_s,
+                                    flank='drive'):
+        """de/dt [m/s] on the driving (``'drive'``) or back flank at the given angles and speeds (vectorised)."""
+        th1, th2 = np.asarray(theta1_rad, float), np.asarray(theta2_rad, float)
+        w1, w2 = np.asarray(pinion_speed_rad_s, float), np.asarray(wheel_speed_rad_s, float)
+        rate = np.zeros(np.broadcast(th1, th2, w1, w2).shape)
+        for term in self.transmission_error:
+            ang, w = (th1, w1) if term.angle == 'pinion' else (th2, w2)
+            amp, phase = ((term.amplitude_drive_m, term.phase_drive_rad) if flank == 'drive'
+                          else (term.amplitude_back_m, term.phase_back_rad))
+            rate = rate + amp * term.multiplier * w * np.cos(term.multiplier * ang + phase)
+        return rate
 
     def contact_position_m(self, pair_angle_rad):
         """Distance |N1 C| of a pair's contact point from N1 on the line of action [m]."""
@@ -258,6 +294,16 @@ def _bool_check(spec, value):
     return bool(value) if isinstance(value, (bool, np.bool_)) else 'True or False'
 
 
+def _window_check(spec, value):
+    try:
+        start, end = (float(v) for v in value)
+    except (TypeError, ValueError):
+        return '(start, end): shares of the engagement, 0 <= start < end <= 1'
+    if not 0.0 <= start < end <= 1.0:
+        return '(start, end): shares of the engagement, 0 <= start < end <= 1'
+    return (start, end)
+
+
 class EffectSurface:
     """What an effect's ``apply(spec)`` may read and change of the PlantSpec being built.
 
@@ -286,6 +332,7 @@ class EffectSurface:
         'motor_inertia_kg_m2': _number_check(0.0, 10.0, 'kg m^2'),
         'shaft_stiffness_n_m_per_rad': _number_check(0.0, 1e9, 'N m/rad'),
         'shaft_damping_n_m_s_per_rad': _number_check(0.0, 1e6, 'N m s/rad'),
+        'tooth_factor_window': _window_check,
     }
     METHODS = ('add_transmission_error', 'mesh_stiffness', 'transmission_error_m', 'contact_shift_m',
                'contact_position_m')

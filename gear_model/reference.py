@@ -172,6 +172,18 @@ class ReferenceRHS:
         return self.evaluate(t, y)[0]
 
 
+def _te_acceleration(spec, y, dy, state):
+    """d^2e/dt^2 [m/s^2] of the flank in contact (the driving flank when separated) at state ``y``."""
+    total = 0.0
+    for term in spec.transmission_error:
+        ang, w, alpha = (y[0], y[2], dy[2]) if term.angle == 'pinion' else (y[1], y[3], dy[3])
+        amp, phase = ((term.amplitude_back_m, term.phase_back_rad) if state < 0.0
+                      else (term.amplitude_drive_m, term.phase_drive_rad))
+        x = term.multiplier * ang + phase
+        total += amp * term.multiplier * (alpha * math.cos(x) - term.multiplier * w * w * math.sin(x))
+    return total
+
+
 def reference_simulate(model, duration_s, pinion_speed_rpm, input_torque_nm, sample_rate_hz=50_000,
                        rtol=1e-9, atol=None, method='DOP853',
                        speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
@@ -220,7 +232,8 @@ def reference_simulate(model, duration_s, pinion_speed_rpm, input_torque_nm, sam
     for i in range(n):
         y = sol.y[:, i]
         dy, diag = rhs.evaluate(t_eval[i], y)
+        accel = rhs.rb1 * dy[2] - rhs.rb2 * dy[3]
         data[i] = (y[0], y[1], y[2], y[3], y[4], rhs.rb1 * y[0] - rhs.rb2 * y[1],
-                   rhs.rb1 * dy[2] - rhs.rb2 * dy[3], diag['force'], diag['k'], diag['state'],
-                   diag['tin'], diag['tout'])
+                   accel, diag['force'], diag['k'], diag['state'],
+                   diag['tin'], diag['tout'], accel - _te_acceleration(spec, y, dy, diag['state']), accel)
     return SimulationResult(t_eval, data, spec, sample_rate_hz, sol.nfev)

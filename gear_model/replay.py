@@ -64,9 +64,15 @@ class Replay:
         Model DTE ``rb1 theta1 - rb2 theta2`` [m].
     dte_accel_m_s2 : ndarray
         Model mesh acceleration (second derivative of the DTE) [m/s^2], what
-        the accelerometer path is excited by.
+        the accelerometer path is excited by (chain response ``relative_acceleration``).
+    deflection_accel_m_s2 : ndarray
+        Second derivative of the mesh deflection ``dte - e`` [m/s^2] (response ``mesh_deflection``).
     input_torque_nm, output_torque_nm : ndarray
-        Model shaft torques [N m] (drive torque on the pinion, brake on the wheel).
+        Model shaft torques [N m] (the torque in the input shaft at its meter, the brake's on the
+        wheel). With a compliant input shaft (``input_shaft_compliance``) the input torque is the
+        shaft's, ``k_s`` x its twist; with a rigid one the model does not resolve what the meter sees
+        above the drive's speed loop (it depends on the bench's drive, not on the pair): the replay's
+        drive torque low-passed like its reference (:data:`REFERENCE_BAND_WHEEL_ORDERS`).
     reference_angle_rad : ndarray
         The smoothed encoder angle the pinion followed [rad].
     gear_ratio : float
@@ -79,6 +85,7 @@ class Replay:
     wheel_angle_rad: np.ndarray
     dte_m: np.ndarray
     dte_accel_m_s2: np.ndarray
+    deflection_accel_m_s2: np.ndarray
     input_torque_nm: np.ndarray
     output_torque_nm: np.ndarray
     reference_angle_rad: np.ndarray
@@ -138,11 +145,17 @@ def replay(model, measurement, segment, chain, refinement=1):
         stepper = PlantStepper(model, fs, input_torque_nm=max(input_torque, 1e-3),
                                pinion_speed_rpm=segment.pinion_speed_rpm, substeps=stepper.substeps * refinement,
                                initial_pinion_angle_rad=float(theta_ref[0]), angle_lock=True)
-    plant = stepper.advance(theta_ref.size, drive_ff, load, speed_ref)[pre:]
+    plant = stepper.advance(theta_ref.size, drive_ff, load, speed_ref)
+    shaft_torque = plant[:, _COL['input_torque']]
+    if stepper.spec.motor_inertia_kg_m2 <= 0.0:
+        shaft_torque = an.lowpass_zero_phase(shaft_torque, fs, band)
+    shaft_torque = shaft_torque[pre:]
+    plant = plant[pre:]
     out = Replay(time_s=m.time_s[sl], sample_rate_hz=fs,
                  pinion_angle_rad=plant[:, _COL['pinion_angle']], wheel_angle_rad=plant[:, _COL['wheel_angle']],
                  dte_m=plant[:, _COL['dte']], dte_accel_m_s2=plant[:, _COL['dte_accel']],
-                 input_torque_nm=plant[:, _COL['input_torque']], output_torque_nm=plant[:, _COL['output_torque']],
+                 deflection_accel_m_s2=plant[:, _COL['deflection_accel']],
+                 input_torque_nm=shaft_torque, output_torque_nm=plant[:, _COL['output_torque']],
                  reference_angle_rad=theta_ref[pre:], gear_ratio=g.z2 / g.z1)
     return out
 

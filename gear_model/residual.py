@@ -28,16 +28,20 @@ pull them:
   (``accel_gain_sd = 0`` keeps the chain's gain).
 
 Each complex residual is divided by its standard deviation
-``sigma_n^2 = noise_n + (tau |P0_n|)^2`` (measured noise,
-:func:`gear_model.signature.noise_floor`, and the model's tolerance ``tau``
+``sigma_n^2 = noise_n + (tau |P0_n|)^2 + D_f`` (measured noise,
+:func:`gear_model.signature.noise_floor`; the model's tolerance ``tau``
 relative to the *base* model's DTE ``P0``, or to the measured acceleration
-(whose path gain is known only after a calibration), fixed for a problem so
-that every candidate is weighed alike); real and imaginary parts become two
-entries of the residual vector. A torque-balance entry per condition adds
+(whose path gain is known only after a calibration); and the bench's
+*discrepancy floor* ``D_f`` of the order's family: what the calibrated model
+left on a healthy run of this bench, an error of form that no value fits,
+:func:`discrepancy_floor`), fixed for a problem so that every candidate is
+weighed alike; real and imaginary parts become two entries of the residual
+vector. A torque-balance entry per condition adds
 ``(L_measured - L_model) / sigma_T``, ``L`` the input torque minus the output
 torque referred to the input (friction loss). When the model is right,
 ``sum(r^2)`` is a chi-square with ``dof = len(r)`` degrees of freedom.
 """
+import copy
 import math
 from dataclasses import dataclass, replace
 
@@ -52,8 +56,8 @@ from gear_model.signature import (BLOCKS, integration_floor, measured_signature,
 
 __all__ = ['ConditionTarget', 'Evaluation', 'Residual', 'Comparison', 'loss_torque_sd_nm', 'PHASE_GRID_POINTS',
            'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM', 'FAMILY_Z_LIMIT', 'FAMILY_RATIO_LIMIT',
-           'order_terms', 'family_row',
-           'order_family', 'family_chi2']
+           'order_terms', 'family_row', 'alias_families', 'ALIAS_MULTIPLES', 'ALIAS_ORDER_TOLERANCE',
+           'order_family', 'family_chi2', 'discrepancy_floor', 'discrepancy_variances', 'DISCREPANCY_BAND_PER_TOOTH']
 
 #: Points of the mesh-phase grid over one pinion tooth pitch (before the scalar search).
 PHASE_GRID_POINTS = 48
@@ -171,15 +175,19 @@ class Residual:
         ``{'dte': tau, 'accel': tau}``: the model's relative uncertainty.
     accel_gain_sd : float
         Prior standard deviation of the profiled accelerometer gain scale (0: not profiled).
+    discrepancy : dict, optional
+        The bench's discrepancy floor, ``{(signal, shaft): {family: variance per order}}``
+        (:func:`discrepancy_floor`; physical units: m^2, (m/s^2)^2).
     """
 
-    def __init__(self, targets, geometry, chain, sample_rate_hz, base, tolerance, accel_gain_sd):
+    def __init__(self, targets, geometry, chain, sample_rate_hz, base, tolerance, accel_gain_sd, discrepancy=None):
         self.targets = tuple(targets)
         self.geometry = geometry
         self.chain = chain
         self.sample_rate_hz = float(sample_rate_hz)
         self.tolerance = dict(tolerance)
         self.accel_gain_sd = float(accel_gain_sd)
+        self.discrepancy = discrepancy or {}
         z1, z2 = geometry.z1, geometry.z2
         half_pitch = math.pi / z1
         self._grid = np.linspace(-half_pitch, half_pitch, PHASE_GRID_POINTS, endpoint=False)
@@ -188,19 +196,44 @@ class Residual:
         for i, (t, (sig0, _)) in enumerate(zip(self.targets, base)):
             weight = {}
             for signal, shaft in BLOCKS:
-                # the tolerance scales with the base model's DTE, and with the measured acceleration
-                # (the base chain's path gain may be 10x off before a calibration)
+                # the tolerance scales with the base model's DTE, and with the measured acceleration and
+                # torque (the base chain's path gain may be 10x off before a calibration; a rigid model
+                # predicts no torque at the mesh harmonics, where a compliant input shaft puts it)
                 p0 = np.abs(sig0.spectra[signal, shaft] if signal == 'dte' else t.measured.spectra[signal, shaft])
+                floor = self.discrepancy_of(signal, shaft, t.measured.orders[shaft])
+                if signal == 'accel' and shaft == 'pinion':
+                    floor = floor + self._folded(t) * np.abs(t.measured.spectra[signal, shaft]) ** 2
                 # 2 / sigma^2: the real and the imaginary part each have variance sigma^2 / 2
-                weight[signal, shaft] = 2.0 / (t.noise[signal, shaft] + (self.tolerance[signal] * p0) ** 2)
+                weight[signal, shaft] = 2.0 / (t.noise[signal, shaft] + (self.tolerance[signal] * p0) ** 2 + floor)
             self.weights.append(weight)
             self._orders.append(t.measured.orders)
         self._z_ratio = z1 / z2
 
+    def _folded(self, target):
+        """1 at the pinion orders where a DAQ without anti-aliasing folds mesh harmonics
+        (:func:`alias_families`), else 0: their acceleration is not judged (its measured power is
+        added to the floor)."""
+        f_p = target.measured.dte.pinion_frequency_hz
+        families = alias_families(self.sample_rate_hz / f_p, self.geometry.z1)
+        z = self.geometry.z1
+        return np.array([1.0 if order_family(n, z) in families else 0.0 for n in target.measured.orders['pinion']])
+
+    def discrepancy_of(self, signal, shaft, orders):
+        """The discrepancy floor at ``orders`` of one block (0 where none is known)."""
+        table = self.discrepancy.get((signal, shaft))
+        if not table:
+            return np.zeros(len(orders))
+        z = self.geometry.z1 if shaft == 'pinion' else self.geometry.z2
+        return np.array([table.get(order_family(n, z), 0.0) for n in orders])
+
     def path(self, chain, index, signal, shaft):
         """The chain's response at the orders of one block (1 for the DTE)."""
         f = self.targets[index].measured.frequencies_hz(shaft)
-        return chain.accel_response(f, self.sample_rate_hz) if signal == 'accel' else np.ones(f.size)
+        if signal == 'accel':
+            return chain.accel_response(f, self.sample_rate_hz)
+        if signal == 'torque':
+            return chain.torque_response(f, self.sample_rate_hz)
+        return np.ones(f.size)
 
     def _phases(self, index, shaft, s, delta):
         n = self._orders[index][shaft]
@@ -231,13 +264,14 @@ class Residual:
             delta = (t.measured.dte_mean_m - mean) / rb2
             for signal, shaft in BLOCKS:
                 x = t.measured.spectra[signal, shaft]
-                p = self.path(chain, i, signal, shaft) * sig.spectra[signal, shaft]
+                p = self.path(chain, i, signal, shaft) * sig.spectra[
+                    chain.accel_source if signal == 'accel' else signal, shaft]
                 terms.append((i, signal, shaft, x, p, self.weights[i][signal, shaft], delta))
 
         # the nuisances are set by the mesh harmonics alone (pinion orders k z1): an effect at shaft
         # orders has phases of its own, and must not pull the mesh phase to fit them
         mesh = [(i, signal, shaft, x[m], p[m], w[m], delta, self._orders[i][shaft][m])
-                for i, signal, shaft, x, p, w, delta in terms if shaft == 'pinion'
+                for i, signal, shaft, x, p, w, delta in terms if shaft == 'pinion' and signal != 'torque'
                 for m in [self._orders[i][shaft] % self.geometry.z1 == 0]]
 
         def profile(s):
@@ -351,10 +385,12 @@ class Comparison:
         4 x 4 covariance of :data:`TORQUE_KEYS` (default: their priors, uncorrelated).
     window_wheel_revolutions : int
         Length of the fit windows.
+    discrepancy : dict, optional
+        The bench's discrepancy floor (:class:`Residual`).
     """
 
     def __init__(self, measurement, model, chain, tolerance, accel_gain_sd, torque_covariance=None,
-                 window_wheel_revolutions=6):
+                 window_wheel_revolutions=6, discrepancy=None):
         if not measurement.segments:
             raise ParameterError('bag segments', 0, 'at least one steady operating condition of >= 3 wheel '
                                  'revolutions (record longer at constant speed and load)')
@@ -393,12 +429,28 @@ class Comparison:
                 targets[span].append(ConditionTarget(part, sig, variance, t_in, t_out, sd))
                 self.spans[span].append(part)
         self.noise_method = noise.method
-        self.residuals = {}
-        for span in ('full', 'window'):
-            base = [self._signature(model, chain, span, i) for i in range(len(self.spans[span]))]
-            self.residuals[span] = Residual(targets[span], g, chain, measurement.sample_rate_hz,
-                                            [(b[0], b[1]) for b in base], tolerance, accel_gain_sd)
+        self._all_targets = targets
+        self.residuals = self._residuals(tolerance, accel_gain_sd, discrepancy)
         self.targets = {span: self.residuals[span].targets for span in self.residuals}
+
+    def _residuals(self, tolerance, accel_gain_sd, discrepancy):
+        out = {}
+        for span in ('full', 'window'):
+            base = [self._signature(self.model, self.chain, span, i) for i in range(len(self.spans[span]))]
+            out[span] = Residual(self._all_targets[span], self.geometry, self.chain, self.measurement.sample_rate_hz,
+                                 [(b[0], b[1]) for b in base], tolerance, accel_gain_sd, discrepancy)
+        return out
+
+    def with_floor(self, tolerance=None, accel_gain_sd=None, discrepancy=None):
+        """The same comparison (targets, cached replays) weighed with another tolerance, accelerometer
+        gain prior or discrepancy floor (None: keep this one's)."""
+        full = self.residuals['full']
+        other = copy.copy(self)
+        other.residuals = self._residuals(full.tolerance if tolerance is None else tolerance,
+                                          full.accel_gain_sd if accel_gain_sd is None else accel_gain_sd,
+                                          full.discrepancy if discrepancy is None else discrepancy)
+        other.targets = {span: other.residuals[span].targets for span in other.residuals}
+        return other
 
     def _replay(self, model, chain, segment):
         self.n_replays += 1
@@ -450,6 +502,37 @@ FAMILY_Z_LIMIT = 4.0
 FAMILY_RATIO_LIMIT = 3.0
 
 
+#: DAQ rate multiples m x fs near which folded mesh harmonics are guarded (alias_families), and how
+#: far (in orders) m x fs / f_pinion may lie from a whole number for the fold to stay synchronous.
+ALIAS_MULTIPLES = 3
+ALIAS_ORDER_TOLERANCE = 0.1
+
+
+def alias_families(samples_per_revolution, z):
+    """Pinion order families into which mesh harmonics near ``m x fs`` fold, where they stay synchronous.
+
+    A DAQ without an anti-alias filter folds mesh harmonic ``k`` (pinion order ``k z``)
+    onto ``|k z - m N|``, ``N = fs / f_pinion`` samples per revolution. When ``m N`` is
+    within ``ALIAS_ORDER_TOLERANCE`` of a whole number the folded harmonics are
+    synchronous with the pinion and survive its TSA, all in the family of ``m N`` (at
+    600 rpm and 50 kHz, N = 5000: families 2, 4 and 6), where they would read as
+    a shaft order; otherwise they average out like noise.
+
+    >>> sorted(alias_families(5000.0, 21))
+    [2, 4, 6]
+    >>> alias_families(5000.37, 21)
+    set()
+    """
+    out = set()
+    for m in range(1, ALIAS_MULTIPLES + 1):
+        folded = m * samples_per_revolution
+        if abs(folded - round(folded)) <= ALIAS_ORDER_TOLERANCE:
+            family = order_family(int(round(folded)), z)
+            if family:
+                out.add(family)
+    return out
+
+
 def order_family(order, z):
     """Family of a shaft order: 0 for the mesh harmonics ``k z``, else ``|n - k z|`` (shaft order
     ``m`` and its sidebands ``k fm +- m``)."""
@@ -483,7 +566,7 @@ def order_terms(evaluation, comparison, span='full'):
             path = np.abs(residual.path(comparison.chain, i, 'accel', shaft)) * max(evaluation.accel_gain_scale,
                                                                                   1e-12)
             chi = {s: np.abs(evaluation.residual[i][s, shaft]) ** 2 * residual.weights[i][s, shaft]
-                   for s in ('dte', 'accel')}
+                   for s in ('dte', 'accel', 'torque')}
             dte_var = 2.0 / residual.weights[i]['dte', shaft]
             accel_var = 2.0 / residual.weights[i]['accel', shaft] / (path * omega ** 2) ** 2
             best_is_accel = accel_var < dte_var
@@ -495,30 +578,48 @@ def order_terms(evaluation, comparison, span='full'):
 
 
 def family_chi2(evaluation, comparison, span='full'):
-    """Chi-square of the residual per order family, over all conditions, each order judged by the
-    sensor that sees it best (:func:`order_terms`).
+    """Chi-square of the residual per order family, over all conditions, in the sensor where it stands out.
+
+    Each family is summed four ways: each order judged by the sensor that sees
+    it best (:func:`order_terms`, DTE or acceleration), the DTE alone, the
+    acceleration alone and the input torque alone; the family's row is the one
+    with the largest z-score. The best-sensor sum is the
+    most sensitive to a motion both sensors see; the single sensors keep an
+    effect that one sensor does not see (a transmission error to an
+    accelerometer that responds to the mesh deflection, chain form
+    ``mesh_deflection``) from being averaged away.
 
     Returns
     -------
     list of dict
-        ``{'family': label, 'chi2', 'dof', 'z_score', 'above_floor'}`` (``z = (chi2 - dof) /
-        sqrt(2 dof)``; ``above_floor``: ``FAMILY_Z_LIMIT``, ``FAMILY_RATIO_LIMIT``), largest ``z``
-        first; labels ``'mesh harmonics'``, ``'pinion order n'``, ``'wheel order n'``,
-        ``'torque balance'``.
+        ``{'family': label, 'chi2', 'dof', 'z_score', 'above_floor', 'sensor'}`` (``z = (chi2 - dof) /
+        sqrt(2 dof)``; ``above_floor``: ``FAMILY_Z_LIMIT``, ``FAMILY_RATIO_LIMIT``; ``sensor``: ``'best'``,
+        ``'dte'``, ``'accel'``, ``'torque'`` or, for the torque balance, ``'torque meters'``), largest ``z`` first; labels ``'mesh harmonics'``,
+        ``'pinion order n'``, ``'wheel order n'``, ``'torque balance'``.
     """
     g = comparison.geometry
     rows = {}
     for term in order_terms(evaluation, comparison, span):
         z = g.z1 if term['shaft'] == 'pinion' else g.z2
-        for order, value in zip(term['orders'], term['chi2']['best']):
+        for j, order in enumerate(term['orders']):
             f = order_family(order, z)
             label = 'mesh harmonics' if f == 0 else '%s order %d' % (term['shaft'], f)
-            c, n = rows.get(label, (0.0, 0))
-            rows[label] = (c + float(value), n + 2)
-    for i in range(len(comparison.residuals[span].targets)):
-        c, n = rows.get('torque balance', (0.0, 0))
-        rows['torque balance'] = (c + evaluation.chi2_blocks[i, 'torque', ''], n + 1)
-    return [family_row(k, c, n) for k, (c, n) in sorted(rows.items(), key=lambda kv: -_z(*kv[1]))]
+            row = rows.setdefault(label, {'best': 0.0, 'dte': 0.0, 'accel': 0.0, 'torque': 0.0, 'dof': 0})
+            for sensor in _SENSORS:
+                row[sensor] += float(term['chi2'][sensor][j])
+            row['dof'] += 2
+    out = []
+    for label, row in rows.items():
+        sensor = max(_SENSORS, key=lambda s: row[s])
+        out.append(dict(family_row(label, row[sensor], row['dof']), sensor=sensor))
+    n = len(comparison.residuals[span].targets)
+    torque = sum(evaluation.chi2_blocks[i, 'torque', ''] for i in range(n))
+    out.append(dict(family_row('torque balance', torque, n), sensor='torque meters'))
+    return sorted(out, key=lambda r: -r['z_score'])
+
+
+#: The ways a family is summed (family_chi2): best sensor per order, then each sensor alone.
+_SENSORS = ('best', 'dte', 'accel', 'torque')
 
 
 def _z(chi2, dof):
@@ -529,3 +630,78 @@ def family_row(label, chi2, dof):
     """``{'family', 'chi2', 'dof', 'z_score', 'above_floor'}`` of a chi-square over ``dof`` degrees of freedom."""
     return {'family': label, 'chi2': chi2, 'dof': dof, 'z_score': _z(chi2, dof),
             'above_floor': bool(_z(chi2, dof) > FAMILY_Z_LIMIT and chi2 > FAMILY_RATIO_LIMIT * dof)}
+
+
+#: Half-width of the bands (in orders, per tooth of the shaft: z / 4) over which the broad part
+#: of a discrepancy floor is smoothed.
+DISCREPANCY_BAND_PER_TOOTH = 0.25
+
+
+def discrepancy_floor(evaluation, comparison, span='full'):
+    """The bench's discrepancy floor: what a calibrated model still leaves on a healthy run.
+
+    No value fits it: it is the model's error of *form* on this bench (the
+    bench's encoders, its accelerometer mount, a stiffness shape that is not
+    the paper's), and condition monitoring judges later runs against it (a
+    healthy reference). For each block (signal, shaft) and order family ``f``,
+    the excess of the residual power over its variance, ``|r|^2 - sigma^2``,
+    is averaged over the family's orders in every condition; the floor is the
+    larger of the worst condition's family mean and the block's broad excess
+    (the mean over the conditions smoothed over bands of
+    ``DISCREPANCY_BAND_PER_TOOTH`` x z orders, then averaged over the
+    family), never below 0. The mesh harmonics (family 0 of the pinion) take
+    their family mean only (the tolerance already scales with them).
+
+    Parameters
+    ----------
+    evaluation : Evaluation
+        The calibrated model on the healthy run.
+    comparison : Comparison
+        Its comparison (noise, tolerance, orders).
+
+    Returns
+    -------
+    dict
+        ``{(signal, shaft): {family: {'variance': v, 'spread': s}}}`` per order, in the
+        signal's unit squared; ``spread`` is the sd of the family's excess over the
+        conditions, at least its statistical sd ``sigma^2 / sqrt(n orders x conditions)``.
+    """
+    residual = comparison.residuals[span]
+    g = comparison.geometry
+    out = {}
+    for signal, shaft in BLOCKS:
+        z = g.z1 if shaft == 'pinion' else g.z2
+        orders = np.asarray(residual.targets[0].measured.orders[shaft])
+        families = np.array([order_family(n, z) for n in orders])
+        excess, variance = [], []
+        for i in range(len(residual.targets)):
+            var = 2.0 / residual.weights[i][signal, shaft]
+            excess.append(np.abs(evaluation.residual[i][signal, shaft]) ** 2 - var)
+            variance.append(var)
+        excess, variance = np.array(excess), np.array(variance)
+        broad = _band_smoothed(excess.mean(axis=0), orders, families, max(1, int(DISCREPANCY_BAND_PER_TOOTH * z)))
+        table = {}
+        for f in np.unique(families):
+            sel = families == f
+            per_condition = excess[:, sel].mean(axis=1)
+            level = per_condition.max() if f == 0 else max(per_condition.max(), broad[sel].mean())
+            statistical = float(variance[:, sel].mean()) / math.sqrt(sel.sum() * excess.shape[0])
+            spread = max(float(np.std(per_condition, ddof=1)) if per_condition.size > 1 else 0.0, statistical)
+            table[int(f)] = {'variance': max(float(level), 0.0), 'spread': spread}
+        out[signal, shaft] = table
+    return out
+
+
+def _band_smoothed(values, orders, families, half_width):
+    """Mean of ``values`` over +-``half_width`` orders around each order, the mesh harmonics left out."""
+    use = families != 0
+    out = np.zeros(values.size)
+    for j, n in enumerate(orders):
+        sel = use & (np.abs(orders - n) <= half_width)
+        out[j] = values[sel].mean() if sel.any() else 0.0
+    return out
+
+
+def discrepancy_variances(table):
+    """``{(signal, shaft): {family: variance}}`` of a :func:`discrepancy_floor` (what the weights add)."""
+    return {block: {f: row['variance'] for f, row in rows.items()} for block, rows in table.items()}

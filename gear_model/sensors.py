@@ -236,7 +236,16 @@ class AccelerometerModel:
     Physics: with constant shaft torques the dynamic mesh force is
     ``-m_e * q''`` (Eq. 27), so the bearing seat is excited in proportion to
     the plant's ``dte_accel[m/s^2]`` along the line of action, and by
-    ``cos(x_angle_from_loa_deg)`` of it in x. ``*_path_gain`` is the
+    ``cos(x_angle_from_loa_deg)`` of it in x (``response =
+    'relative_acceleration'``). What a real seat responds to is a modelling
+    choice: ``response = 'mesh_deflection'`` takes the second derivative of
+    the elastic mesh deflection ``dte - e`` instead (``deflection_accel``), so
+    a transmission error's own motion (a runout, a profile error) does not
+    reach the accelerometer, only the vibration it excites (:data:`RESPONSES`).
+    ``sampling`` is the DAQ's front end: ``'two_sample_mean'`` averages over
+    +-1 sample (nulls at fs/2 and fs: the mesh harmonics near the DAQ rate
+    do not fold), ``'point'`` samples the instant (no anti-alias filter: the
+    mesh harmonics near m x fs fold onto low orders). ``*_path_gain`` is the
     transmissibility ``m_e / m_seat`` of the long path gear -> shaft ->
     bearing -> seat (the paper's explanation of its extra peaks), modelled as
     one structural mode per direction (``*_resonance_hz``, ``*_damping_ratio``)
@@ -262,18 +271,32 @@ class AccelerometerModel:
     structural_noise_std_m_s2 : float
     electrical_noise_std_v : float
     seed : int
+    response : str
+        What the seat responds to, one of :data:`RESPONSES`.
+    sampling : str
+        The DAQ's front end, one of :data:`SAMPLINGS`.
     """
 
     CHANNELS = ('accel_loa[m/s^2]', 'accel_x[m/s^2]')
-    SOURCES = ('dte_accel[m/s^2]',)
     KEYS = ('sensitivity_v_per_g', 'adc_range_v', 'adc_bits', 'loa_path_gain', 'x_path_gain',
             'loa_resonance_hz', 'x_resonance_hz', 'loa_damping_ratio', 'x_damping_ratio',
-            'x_angle_from_loa_deg', 'structural_noise_std_m_s2', 'electrical_noise_std_v', 'seed')
+            'x_angle_from_loa_deg', 'structural_noise_std_m_s2', 'electrical_noise_std_v', 'seed', 'response',
+            'sampling')
+    #: response -> the plant channel the seat is excited by.
+    RESPONSES = {'relative_acceleration': 'dte_accel[m/s^2]', 'mesh_deflection': 'deflection_accel[m/s^2]'}
+    SAMPLINGS = ('two_sample_mean', 'point')
 
     def __init__(self, sample_rate_hz=50_000, sensitivity_v_per_g=0.1, adc_range_v=5.0, adc_bits=16,
                  loa_path_gain=0.1, x_path_gain=0.1, loa_resonance_hz=2600.0, x_resonance_hz=1900.0,
                  loa_damping_ratio=0.05, x_damping_ratio=0.05, x_angle_from_loa_deg=70.0,
-                 structural_noise_std_m_s2=0.5, electrical_noise_std_v=5e-4, seed=2):
+                 structural_noise_std_m_s2=0.5, electrical_noise_std_v=5e-4, seed=2,
+                 response='relative_acceleration', sampling='two_sample_mean'):
+        if response not in self.RESPONSES:
+            raise ParameterError('response', response, 'one of ' + ', '.join(repr(r) for r in self.RESPONSES))
+        if sampling not in self.SAMPLINGS:
+            raise ParameterError('sampling', sampling, 'one of ' + ', '.join(repr(r) for r in self.SAMPLINGS))
+        self.response, self.sampling = response, sampling
+        self.source = self.RESPONSES[response]
         nyquist = 0.5 * _check('sample_rate_hz', sample_rate_hz, 1.0, 1e7, 'Hz')
         self.sensitivity_v_per_g = _check('sensitivity_v_per_g', sensitivity_v_per_g, 1e-4, 100.0, 'V/g')
         self.adc_range_v = _check('adc_range_v', adc_range_v, 0.01, 100.0, 'V')
@@ -308,7 +331,11 @@ class AccelerometerModel:
 
     def measure(self, channels, data):
         """Measured block (n, 2) in ``CHANNELS`` order from a plant block."""
-        source = _column(channels, data, 'dte_accel[m/s^2]')
+        source = _column(channels, data, self.source)
+        if self.sampling == 'point':
+            # the instant's acceleration; the TE's own (slow) acceleration as sampled is taken out alike
+            source = source + _column(channels, data, 'dte_accel_point[m/s^2]') - _column(channels, data,
+                                                                                          'dte_accel[m/s^2]')
         n = len(source)
         noise = self.rng.standard_normal((n, 4))
         out = np.empty((n, 2))

@@ -34,13 +34,16 @@ __all__ = ['DTE_MESH_HARMONICS', 'BLOCKS', 'Signature', 'measured_signature', 'm
 
 #: Mesh harmonics kept in the DTE and acceleration bands.
 DTE_MESH_HARMONICS = 4
-#: (signal, shaft) blocks of a signature.
-BLOCKS = (('dte', 'pinion'), ('dte', 'wheel'), ('accel', 'pinion'), ('accel', 'wheel'))
+#: (signal, shaft) blocks of a signature: DTE [m], acceleration [m/s^2], input torque [N m].
+BLOCKS = (('dte', 'pinion'), ('dte', 'wheel'), ('accel', 'pinion'), ('accel', 'wheel'),
+          ('torque', 'pinion'), ('torque', 'wheel'))
+#: The signals of a signature and their units.
+SIGNAL_UNITS = {'dte': 'm', 'accel': 'm/s^2', 'torque': 'N m'}
 
 
 @dataclass(frozen=True)
 class Signature:
-    """Per-shaft TSAs of DTE [m] and acceleration [m/s^2] and their order spectra.
+    """Per-shaft TSAs of DTE [m] and acceleration [m/s^2], and the order spectra of those and the input torque [N m].
 
     Attributes
     ----------
@@ -83,10 +86,11 @@ def _orders(z, keep_mesh):
     return n if keep_mesh else n[n % z != 0]
 
 
-def _signature(dte, accel, z1, z2):
+def _signature(dte, accel, torque, z1, z2, deflection=None):
     orders = {'pinion': _orders(z1, True), 'wheel': _orders(z2, False)}
     spectra = {}
-    for signal, tsa in (('dte', dte), ('accel', accel)):
+    for signal, tsa in (('dte', dte), ('accel', accel), ('torque', torque)) + (
+            (('accel_deflection', deflection),) if deflection else ()):
         for shaft in ('pinion', 'wheel'):
             c = an.order_spectrum(getattr(tsa, shaft).mean)[1]
             spectra[signal, shaft] = c[orders[shaft]]
@@ -94,23 +98,34 @@ def _signature(dte, accel, z1, z2):
 
 
 def measured_signature(measurement, sl, geometry):
-    """:class:`Signature` of the measured encoders and accelerometer in a sample slice."""
+    """:class:`Signature` of the measured encoders, accelerometer and input torque meter in a sample slice."""
     m = measurement
     dte = an.dte_from_encoders(m.pinion_angle_rad[sl], m.wheel_angle_rad[sl], geometry.rb1, geometry.rb2,
                                m.counts_per_rev)
     tsas = an.shaft_tsas(m.time_s[sl], m.pinion_angle_rad[sl], m.wheel_angle_rad[sl],
-                         [dte, m.accel_loa_m_s2[sl]], m.sample_rate_hz, geometry.z1, geometry.z2,
-                         max_mesh_harmonic=DTE_MESH_HARMONICS, counts_per_rev=m.counts_per_rev)
-    return _signature(tsas[0], tsas[1], geometry.z1, geometry.z2)
+                         [dte, m.accel_loa_m_s2[sl], m.input_torque_nm[sl]], m.sample_rate_hz, geometry.z1,
+                         geometry.z2, max_mesh_harmonic=DTE_MESH_HARMONICS, counts_per_rev=m.counts_per_rev)
+    return _signature(tsas[0], tsas[1], tsas[2], geometry.z1, geometry.z2)
 
 
 def model_signature(replay, geometry, part=slice(None)):
-    """:class:`Signature` of a model replay (exact angles; acceleration before the sensor path)."""
+    """:class:`Signature` of a model replay (exact angles; acceleration before the sensor path).
+
+    Its spectra also hold ``('accel_deflection', shaft)``: the mesh deflection's
+    acceleration, what an accelerometer of response ``mesh_deflection`` sees
+    (:data:`gear_model.sensors.AccelerometerModel.RESPONSES`); when the model has
+    no transmission error it is the acceleration itself (no extra average).
+    """
     r = replay
+    signals = [r.dte_m[part], r.dte_accel_m_s2[part], r.input_torque_nm[part]]
+    same = r.deflection_accel_m_s2 is r.dte_accel_m_s2 or np.array_equal(r.deflection_accel_m_s2[part],
+                                                                         r.dte_accel_m_s2[part])
+    if not same:
+        signals.append(r.deflection_accel_m_s2[part])
     tsas = an.shaft_tsas(r.time_s[part], r.pinion_angle_rad[part], r.wheel_angle_rad[part],
-                         [r.dte_m[part], r.dte_accel_m_s2[part]], r.sample_rate_hz, geometry.z1, geometry.z2,
+                         signals, r.sample_rate_hz, geometry.z1, geometry.z2,
                          max_mesh_harmonic=DTE_MESH_HARMONICS, counts_per_rev=None)
-    return _signature(tsas[0], tsas[1], geometry.z1, geometry.z2)
+    return _signature(tsas[0], tsas[1], tsas[2], geometry.z1, geometry.z2, tsas[1] if same else tsas[3])
 
 
 def shifted_tsa_mean(tsa_mean, angle_rad):
@@ -216,10 +231,10 @@ def _quantized_signature(replay, part, geometry, counts_per_rev, offsets):
     q1 = (np.floor(replay.pinion_angle_rad[part] / c + offsets[0]) - offsets[0]) * c
     q2 = (np.floor(replay.wheel_angle_rad[part] / c + offsets[1]) - offsets[1]) * c
     dte = an.dte_from_encoders(q1, q2, geometry.rb1, geometry.rb2, counts_per_rev)
-    tsas = an.shaft_tsas(replay.time_s[part], q1, q2, [dte, replay.dte_accel_m_s2[part]], replay.sample_rate_hz,
-                         geometry.z1, geometry.z2, max_mesh_harmonic=DTE_MESH_HARMONICS,
+    tsas = an.shaft_tsas(replay.time_s[part], q1, q2, [dte, replay.dte_accel_m_s2[part], replay.input_torque_nm[part]],
+                         replay.sample_rate_hz, geometry.z1, geometry.z2, max_mesh_harmonic=DTE_MESH_HARMONICS,
                          counts_per_rev=counts_per_rev)
-    return _signature(tsas[0], tsas[1], geometry.z1, geometry.z2)
+    return _signature(tsas[0], tsas[1], tsas[2], geometry.z1, geometry.z2)
 
 
 def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws=8, seed=0):

@@ -21,7 +21,28 @@ def test_channels_are_the_design_contract():
     assert CHANNELS == ('pinion_angle[rad]', 'wheel_angle[rad]', 'pinion_speed[rad/s]',
                         'wheel_speed[rad/s]', 'motor_angle[rad]', 'dte[m]', 'dte_accel[m/s^2]',
                         'mesh_force[N]', 'mesh_stiffness[N/m]', 'contact_state[-]',
-                        'input_torque[N*m]', 'output_torque[N*m]')
+                        'input_torque[N*m]', 'output_torque[N*m]', 'deflection_accel[m/s^2]',
+                        'dte_accel_point[m/s^2]')
+
+
+def test_deflection_acceleration_leaves_out_the_transmission_errors_own_motion(paper):
+    """deflection_accel = dte_accel without d^2e/dt^2: equal with no TE; with a profile error of a_1 at
+    the mesh order (210 Hz, far below the mesh mode) dte_accel carries ~(2 pi fm)^2 a_1 at fm and the
+    deflection only the small dynamic part (fm / f_mesh_mode)^2 of it."""
+    res = simulate(paper, 0.2, 600, 5.0)
+    assert np.array_equal(res['deflection_accel[m/s^2]'], res['dte_accel[m/s^2]'])
+    amplitude = 3e-6
+    with_error = simulate(paper.with_effect('profile_error', amplitudes_m=(amplitude,), phases_rad=(0.0,)),
+                          0.2, 600, 5.0)
+    fm = 600 / 60 * 21
+    t = with_error.time_s
+    def at_mesh(x):
+        return 2 * np.mean((x - x.mean()) * np.exp(-2j * np.pi * fm * t))
+    extra_dte = abs(at_mesh(with_error['dte_accel[m/s^2]']) - at_mesh(res['dte_accel[m/s^2]']))
+    extra_deflection = abs(at_mesh(with_error['deflection_accel[m/s^2]']) - at_mesh(res['deflection_accel[m/s^2]']))
+    kinematic = (2 * np.pi * fm) ** 2 * amplitude
+    assert extra_dte == pytest.approx(kinematic, rel=0.15)
+    assert extra_deflection < 0.15 * kinematic
 
 
 def test_starts_in_static_equilibrium_of_steady_rolling(paper):

@@ -79,7 +79,8 @@ def test_with_the_user_effect_it_ranks_first_with_the_hidden_values_and_the_erro
     out = run_ok('diagnose', str(loop / 'ovality'), '--model', str(loop / 'calibrated.yaml'),
                  '--effects-dir', EFFECTS_DIR, '--json', '--write', str(loop / 'round1.yaml'))
     doc = json.loads(out.stdout)
-    assert doc['verdict'] == {'kind': 'missing_effect', 'effect': 'wheel_ovality', 'text': doc['verdict']['text']}
+    assert (doc['verdict']['kind'], doc['verdict']['effect']) == ('missing_effect', 'wheel_ovality'), doc['verdict']
+    assert doc['verdict']['explained_fraction'] > 0.9 and not doc['verdict']['remainder'], doc['verdict']
     best = doc['candidates'][0]
     assert best['effect'] == 'wheel_ovality'
     amp, sd = best['parameters']['amplitude_m'], best['uncertainty']['amplitude_m']

@@ -230,7 +230,8 @@ def test_effects_command_lists_catalogue_and_user_effects():
                                                                                    ['mesh_sideband', 'wheel', 2]]
     assert ov['parameters']['amplitude_m'] == {'unit': 'm', 'default': 0.0, 'range': [0.0, 1e-3],
                                                'description': ov['parameters']['amplitude_m']['description'],
-                                               'integer': False, 'max_length': 0, 'search': [2e-6, 1e-4]}
+                                               'integer': False, 'max_length': 0, 'search': [2e-6, 1e-4],
+                                               'form': False, 'prior': None}
     text = cli('effects', '--effects-dir', EXAMPLES).stdout
     assert 'wheel_ovality' in text and 'signature orders: wheel_order 2, mesh_sideband wheel 2' in text
     bad = cli('effects', '--effects-dir', '/nonexistent')

@@ -33,6 +33,11 @@ PARAMETERS = (
               min_value=0.0, max_value=1e4),
     ParamSpec('electrical_noise_std_v', 5e-4, 'sensor + cable noise [V]', min_value=0.0, max_value=10.0),
     ParamSpec('seed', 2, 'noise generator seed [-]', min_value=0),
+    ParamSpec('response', 'relative_acceleration', 'what the seat responds to: the gears\' relative '
+              'acceleration (dte\'\') or the mesh deflection\'s (dte - e)\'\' [-]',
+              choices=tuple(AccelerometerModel.RESPONSES)),
+    ParamSpec('sampling', 'two_sample_mean', 'DAQ front end: mean over +-1 sample (no folding near the DAQ '
+              'rate) or the instant (no anti-alias filter) [-]', choices=AccelerometerModel.SAMPLINGS),
 )
 
 

@@ -28,6 +28,7 @@ SIGNATURE_KINDS = {
     'mesh_order': 'a mesh harmonic k >= 0 (0 = the mean)',
     'mesh_sideband': "a shaft ('pinion' or 'wheel') and a multiple n >= 1: fm*k +- n*f_shaft",
     'resonance': 'the name of the mode, e.g. input_shaft',
+    'torque': "a torque the meters see: 'loss' (the mean loss torque T_in - T_out z1/z2)",
 }
 
 
@@ -54,6 +55,17 @@ class EffectParameter:
     search : tuple of float or None
         Realistic (low, high) range the diagnosis searches when it fits the
         effect to a measurement; None = the valid range.
+    form : bool
+        True for a choice between the effect's *forms* (an integer 0..high, each
+        value one way the effect may enter a real bench where the physics leaves it
+        open, e.g. whether a runout moves the contact along the profile). The
+        diagnosis tries every form and reports the one that fits; a form is not
+        counted as a fitted parameter (a choice among a few costs at most ln(n) of
+        evidence, below the verdict's threshold).
+    prior : tuple of float or None
+        ``(value, relative sd)``: what is known of the value before any bag (a
+        datasheet), for a parameter a bag cannot identify on its own; the diagnosis
+        fits it with a Gaussian prior on its log. None: no prior (the search range).
     """
 
     unit: str
@@ -64,6 +76,8 @@ class EffectParameter:
     integer: bool = False
     max_length: int = 0
     search: tuple = None
+    form: bool = False
+    prior: tuple = None
 
     def validate(self, field: str, value):
         """Return ``value`` as float/int (tuple for lists) or raise ParameterError naming ``field``."""
@@ -192,7 +206,8 @@ class Effect:
             'equations': list(cls.equations),
             'parameters': {k: {'unit': p.unit, 'default': p.default, 'range': [p.low, p.high],
                                'description': p.description, 'integer': p.integer,
-                               'max_length': p.max_length,
+                               'max_length': p.max_length, 'form': p.form,
+                               'prior': None if p.prior is None else list(p.prior),
                                'search': None if p.search is None else list(p.search)}
                            for k, p in cls.parameters.items()},
             'signature': cls.signature,
@@ -264,6 +279,16 @@ def contract_problems(cls, catalogue=False):
                 except ParameterError as exc:
                     problems.append('parameter %r: default %r outside its declaration (%s)'
                                     % (key, decl.default, exc.valid))
+            if decl.form and not (decl.integer and decl.low == 0 and 1 <= decl.high <= 8 and not decl.max_length):
+                problems.append('parameter %r: a form is an integer index 0..n-1 (n 2..9), '
+                                'EffectParameter(\'-\', 0, 0, n - 1, ..., integer=True, form=True)' % key)
+            if decl.prior is not None:
+                ok = (isinstance(decl.prior, tuple) and len(decl.prior) == 2
+                      and all(isinstance(v, numbers.Real) for v in decl.prior)
+                      and decl.low < decl.prior[0] <= decl.high and decl.prior[1] > 0)
+                if not ok:
+                    problems.append('parameter %r: prior %r must be (value, relative sd > 0), the value in '
+                                    '(%g, %g]' % (key, decl.prior, decl.low, decl.high))
             if decl.search is not None:
                 ok = (isinstance(decl.search, tuple) and len(decl.search) == 2
                       and all(isinstance(v, numbers.Real) for v in decl.search)

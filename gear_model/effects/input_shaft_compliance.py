@@ -18,6 +18,11 @@ class InputShaftCompliance(Effect):
     I_p = I1 + I2 (z1/z2)^2: f_s = sqrt(k_s (1/I_m + 1/I_p)) / 2 pi, and c_s follows
     from ``damping_ratio`` = c_s / (2 sqrt(k_s I_r)), I_r = I_m I_p / (I_m + I_p). Default
     I_m: ECMA-C20807S rotor 1.13e-4 kg m^2 x 5^2 plus the reducer, about 3e-3 kg m^2.
+
+    A bag sees I_m only through ``1/I_m + 1/I_p`` with I_p ~ 4-6e-4 << I_m: the mode
+    frequency, not I_m. The diagnosis therefore fits I_m with the datasheet's value as
+    a prior (3e-3 kg m^2, 40 % sd: rotor inertia x 25 plus a reducer of 0.5-3e-3), so that
+    k_s comes out of the mode frequency within the prior's share of the sum (~5 %).
     """
 
     name = 'input_shaft_compliance'
@@ -26,7 +31,7 @@ class InputShaftCompliance(Effect):
     parameters = {
         'motor_inertia_kg_m2': EffectParameter('kg m^2', 3.0e-3, 1e-6, 1.0,
                                                'servo + reducer inertia referred to the input shaft',
-                                               search=(3e-4, 3e-2)),
+                                               search=(3e-4, 3e-2), prior=(3.0e-3, 0.4)),
         'shaft_stiffness_n_m_per_rad': EffectParameter('N m/rad', 2.0e3, 1.0, 1e7,
                                                        'torsional stiffness coupling + shaft',
                                                        search=(2e2, 2e5)),

@@ -20,6 +20,11 @@ class PinionRunout(Effect):
     The geometric error adds a load-independent DTE at the pinion order and the
     modulation puts sidebands fm*k +- f_pinion into DTE and acceleration (Smith,
     Gear Noise and Vibration, ch. 4).
+
+    Forms (``contact_shift``): 1 as above; 0 the runout is a transmission error
+    only, the mesh stiffness keeps its phase (a model that adds the eccentricity
+    to the TE without moving the involutes, or a runout of the pinion's seat
+    that the tooth contact follows): no sidebands.
     """
 
     name = 'pinion_runout'
@@ -30,6 +35,9 @@ class PinionRunout(Effect):
                                      search=(2e-6, 1.5e-4)),   # hobbed steel pinion
         'phase_rad': EffectParameter('rad', 0.0, -2 * math.pi, 2 * math.pi,
                                      'phase of e_d = e sin(theta1 + phase) on the driving flank'),
+        'contact_shift': EffectParameter('-', 1, 0, 1, 'form: 1 = the eccentric gear carries its involutes '
+                                         '(the contact moves along the profile: sidebands fm*k +- f_pinion), '
+                                         '0 = a transmission error only (no sidebands)', integer=True, form=True),
     }
     signature = ('DTE at the pinion shaft order (1x f_pinion) of amplitude e, independent of '
                  'load; sidebands fm*k +- f_pinion in acceleration and DTE')
@@ -42,7 +50,7 @@ class PinionRunout(Effect):
         if ecc > 0.0:
             alpha_w = spec.geometry.working_pressure_angle_rad
             spec.add_transmission_error('pinion', 1.0, ecc, phase, ecc, phase - 2.0 * alpha_w,
-                                        shifts_contact=True)
+                                        shifts_contact=bool(self.params['contact_shift']))
 
 
 EFFECT = PinionRunout

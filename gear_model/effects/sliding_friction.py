@@ -33,7 +33,7 @@ class SlidingFriction(Effect):
     signature = ('a torque step at each pitch-point passage (once per tooth): mesh harmonics '
                  '(mainly 1x and 2x fm) in DTE, acceleration and both shaft torques; the '
                  'drive torque rises by the friction loss; amplitude proportional to load')
-    signature_orders = (('mesh_order', 1), ('mesh_order', 2), ('mesh_order', 3))
+    signature_orders = (('mesh_order', 1), ('mesh_order', 2), ('mesh_order', 3), ('torque', 'loss'))
     load_scaling = 'linear'
 
     def apply(self, spec):

@@ -3,6 +3,10 @@ from gear_model.effects.base import Effect, EffectParameter
 from gear_model.parameters import ParameterError
 
 
+#: loss_zone -> the share of the engagement (start, end) over which the loss acts.
+LOSS_ZONES = {0: (0.0, 1.0), 1: (0.0, 0.5), 2: (0.5, 1.0)}
+
+
 class ToothDefect(Effect):
     """One POM wheel tooth is softer (crack, wear, moulding void, local overheating).
 
@@ -12,6 +16,11 @@ class ToothDefect(Effect):
     factor, as in crack models of the potential-energy literature, e.g. Chaari
     et al. 2009). The mesh deflects more while that tooth carries load: a DTE event
     once per wheel revolution whose size scales with load.
+
+    Forms (``loss_zone``): the loss over the pair's whole engagement (0), or over
+    its first (1) or second (2) half only: a root crack softens the tooth most
+    while the contact is near its tip, which on the driven wheel is the start of
+    the engagement (:data:`LOSS_ZONES`, windows ramped over 5 % of the engagement).
     """
 
     name = 'tooth_defect'
@@ -24,6 +33,10 @@ class ToothDefect(Effect):
         'stiffness_loss': EffectParameter('-', 0.3, 0.0, 0.95,
                                           'fraction of the pair stiffness lost on that tooth',
                                           search=(0.03, 0.9)),
+        'loss_zone': EffectParameter('-', 0, 0, 2, 'form: where along the engagement the loss acts: 0 its '
+                                     'whole engagement, 1 its first half (contact on the outer half of the '
+                                     'wheel tooth, where a root crack bends it most), 2 its second half',
+                                     integer=True, form=True),
     }
     signature = ('a DTE/acceleration event once per wheel revolution while the tooth meshes: '
                  'a comb at the wheel orders (k x f_wheel) and wheel-order sidebands around the '
@@ -42,6 +55,7 @@ class ToothDefect(Effect):
         factors = spec.wheel_tooth_factor.copy()
         factors[tooth] *= 1.0 - self.params['stiffness_loss']
         spec.wheel_tooth_factor = factors
+        spec.tooth_factor_window = LOSS_ZONES[self.params['loss_zone']]
 
 
 EFFECT = ToothDefect

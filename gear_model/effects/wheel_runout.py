@@ -16,6 +16,9 @@ class WheelRunout(Effect):
     shifts by -e_d: the kernel evaluates the pair stiffness at theta1 - e_d/rb1
     (phase modulation of the mesh stiffness, sidebands fm*k +- f_wheel).
     Moulded POM wheels typically run out by 10-50 um.
+
+    Forms (``contact_shift``): 1 as above; 0 a transmission error only (no
+    sidebands), as for ``pinion_runout``.
     """
 
     name = 'wheel_runout'
@@ -26,6 +29,9 @@ class WheelRunout(Effect):
                                      search=(2e-6, 1.5e-4)),   # moulded POM wheel
         'phase_rad': EffectParameter('rad', 0.0, -2 * math.pi, 2 * math.pi,
                                      'phase of e_d = e sin(theta2 + phase) on the driving flank'),
+        'contact_shift': EffectParameter('-', 1, 0, 1, 'form: 1 = the eccentric gear carries its involutes '
+                                         '(the contact moves along the profile: sidebands fm*k +- f_wheel), '
+                                         '0 = a transmission error only (no sidebands)', integer=True, form=True),
     }
     signature = ('DTE at the wheel shaft order (1x f_wheel = f_pinion z1/z2) of amplitude e, '
                  'independent of load; sidebands fm*k +- f_wheel')
@@ -38,7 +44,7 @@ class WheelRunout(Effect):
         if ecc > 0.0:
             alpha_w = spec.geometry.working_pressure_angle_rad
             spec.add_transmission_error('wheel', 1.0, ecc, phase, ecc, phase + 2.0 * alpha_w,
-                                        shifts_contact=True)
+                                        shifts_contact=bool(self.params['contact_shift']))
 
 
 EFFECT = WheelRunout

@@ -1,0 +1,121 @@
+"""Calibrate -> diagnose on bench D, bags of an independent simulator (issue 17, shared/devbench).
+
+The simulator was written apart from this project: the paper's physics, but its
+own forms wherever the paper is silent (how an effect enters the mesh, what the
+accelerometer responds to, how the drive and brake behave, how the sensors
+quantize). Its bags hold what a DAQ records and nothing else. The workflow is the
+README's, through the CLI as a user runs it: ``calibrate`` on the healthy two-load
+bag, then ``diagnose`` every bag with the calibrated model; the combination bag
+is diagnosed round by round (``--write``, then ``--model``) until nothing is left.
+
+The answer key is read only to judge the verdicts; nothing in the project keys on
+bench D (the acceptance runs on other benches of the same simulator). Bags are
+made once per machine into a cache outside the repository
+(``$GEAR_BENCH_DEVBENCH_CACHE``, default ``~/.cache/gear_bench/devbench``). The
+development set is found at ``$GEAR_BENCH_DEVBENCH`` or ``../shared/devbench``
+next to the repository; without it the module is skipped, saying so.
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+DEVBENCH = Path(os.environ.get('GEAR_BENCH_DEVBENCH', REPO.parent / 'shared' / 'devbench'))
+CACHE = Path(os.environ.get('GEAR_BENCH_DEVBENCH_CACHE', Path.home() / '.cache' / 'gear_bench' / 'devbench'))
+#: A fitted amplitude lies within this share of the key, or the verdict states the form's remainder.
+AMPLITUDE_TOLERANCE = 0.15
+
+pytestmark = pytest.mark.skipif(not (DEVBENCH / 'answer_key.json').is_file(),
+                                reason='no development set at %s (set GEAR_BENCH_DEVBENCH)' % DEVBENCH)
+
+
+def _key():
+    return json.loads((DEVBENCH / 'answer_key.json').read_text())
+
+
+def _cli(*args):
+    out = subprocess.run([sys.executable, '-m', 'gear_bench.cli', *args], capture_output=True, text=True,
+                         cwd=REPO, timeout=900)
+    assert out.returncode == 0, '%s\n%s\n%s' % (args, out.stdout[-3000:], out.stderr[-3000:])
+    return out
+
+
+def _bag(name):
+    """The bag, made into the cache once (make_bags.py leaves existing bags alone)."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    if not (CACHE / name / 'metadata.yaml').is_file():
+        subprocess.run([sys.executable, str(DEVBENCH / 'make_bags.py'), str(CACHE), name], check=True,
+                       capture_output=True, timeout=600)
+    return str(CACHE / name)
+
+
+@pytest.fixture(scope='module')
+def calibrated(tmp_path_factory):
+    path = tmp_path_factory.mktemp('devbench') / 'calibrated.yaml'
+    out = _cli('calibrate', _bag('healthy_2load'), '--write', str(path), '--json')
+    return path, json.loads(out.stdout)
+
+
+def _diagnose(bag, model, *extra):
+    return json.loads(_cli('diagnose', bag, '--model', str(model), '--json', *extra).stdout)
+
+
+def _amplitudes(hidden):
+    """(key name, fitted-parameter name, value) of the amplitudes of the key's hidden effect."""
+    names = {'amplitude_um': ('eccentricity_m', 1e-6), 'severity': ('stiffness_loss', 1.0),
+             'mu': ('friction_coefficient', 1.0), 'k_s_Nm_per_rad': ('shaft_stiffness_n_m_per_rad', 1.0)}
+    for key, value in hidden.items():
+        if key in names:
+            yield key, names[key][0], value * names[key][1]
+
+
+def test_calibration_is_healthy_and_leaves_the_form_error_as_the_benchs_floor(calibrated):
+    _, cal = calibrated
+    assert cal['residual_to_floor_after'] < cal['residual_to_floor_before']
+    # what the model cannot fit on this bench is kept as its discrepancy floor, not passed on as a fault
+    assert cal['discrepancy'], cal['words']
+    assert cal['forms']['accelerometer.response']['determined'] is False, cal['forms']
+    assert any('accelerometer.response' in w and 'not identifiable' in w for w in cal['words'])
+
+
+@pytest.mark.parametrize('name', ['healthy_2load', 'null_case', 'pinion_runout', 'wheel_runout', 'tooth_defect',
+                                  'friction', 'profile_error', 'shaft_compliance'])
+def test_verdict_is_the_answer_keys(calibrated, name):
+    model, _ = calibrated
+    entry = _key()['bags'][name]
+    doc = _diagnose(_bag(name), model)
+    verdict = doc['verdict']
+    if not entry['hidden_effects']:
+        assert verdict['kind'] == 'no_missing_effect', verdict['text']
+        return
+    (effect, hidden), = entry['hidden_effects'].items()
+    assert (verdict['kind'], verdict['effect']) == ('missing_effect', effect), verdict['text']
+    fitted = next(c for c in doc['candidates'] if c['effect'] == effect)['parameters']
+    for key_name, param, value in _amplitudes(hidden):
+        error = abs(fitted[param] / value - 1.0)
+        assert error <= AMPLITUDE_TOLERANCE or verdict['remainder'], (param, fitted[param], value, verdict)
+    if effect == 'profile_error':
+        assert abs(fitted['amplitudes_m[0]'] / (hidden['amplitude_um'] * 1e-6) - 1.0) <= AMPLITUDE_TOLERANCE
+
+
+def test_combination_is_found_one_effect_per_round_then_nothing(calibrated, tmp_path):
+    model, _ = calibrated
+    bag = _bag('combo_runout_defect')
+    hidden = _key()['bags']['combo_runout_defect']['hidden_effects']
+    found, current = [], model
+    for round_ in range(1, 4):
+        written = tmp_path / ('round%d.yaml' % round_)
+        doc = _diagnose(bag, current, '--write', str(written)) if round_ < 3 else _diagnose(bag, current)
+        verdict = doc['verdict']
+        if round_ == 3:
+            assert verdict['kind'] == 'no_missing_effect', (found, verdict['text'])
+            break
+        assert verdict['kind'] == 'missing_effect' and verdict['effect'] in hidden, (found, verdict['text'])
+        assert verdict['effect'] not in found
+        found.append(verdict['effect'])
+        current = written
+    assert sorted(found) == sorted(hidden)
