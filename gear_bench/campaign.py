@@ -100,7 +100,7 @@ def analyse_bag(bag, model_path, effects_dirs=()):
     try:
         measurement, model, chain, _ = load_inputs(bag, model_path, None, effects_dirs)
         comparison = compare(measurement, model, chain)
-        result = diagnose(measurement, model, chain)
+        result = diagnose(measurement, model, chain, workers=1)     # the campaign runs bags in parallel
     except (InputError, ParameterError, FloatingPointError, OSError) as exc:
         return {'status': 'failed', 'reason': str(exc), 'wall_s': time.monotonic() - started}
     verdict = result.verdict
@@ -148,8 +148,11 @@ def linear_trend(x, y, sd=None):
     Weights ``1/sd^2`` (unweighted without ``sd``); the standard errors are
     scaled by the Birge ratio ``sqrt(chi2/dof)`` when the scatter exceeds the
     stated uncertainties (model bias, drift within a bag), never shrunk by it.
+    ValueError (saying why) when ``x`` holds fewer than two distinct values.
     """
     x, y = np.asarray(x, float), np.asarray(y, float)
+    if np.unique(x).size < 2:
+        raise ValueError('no trend: every bag has the same %s' % ('x' if x.size == 0 else '%g' % x[0]))
     w = np.ones_like(y) if sd is None else 1.0 / np.maximum(np.asarray(sd, float), 1e-300) ** 2
     A = np.column_stack([np.ones_like(x), x])
     cov = np.linalg.inv(A.T @ (A * w[:, None]))
@@ -248,17 +251,24 @@ class Campaign:
         """``summary.md``, ``summary.html`` and the trend plots; the trends as a dict."""
         done = frame[frame['status'] == 'done'] if len(frame) else frame
         x_name = 'bag_time_s' if len(done) and done['bag_time_s'].notna().all() else 'bag_index'
-        trends = {}
+        trends, no_trend = {}, {}
         columns = [c for c in frame.columns if c.startswith('best.') and not c.endswith('_sd')
                    and frame[c].notna().sum() >= 2 and not c.endswith('wheel_tooth')]
         columns += ['pom_modulus_scale', 'damping_ratio', 'dte_rms_error_m', 'residual_to_floor_ratio']
         for col in columns:
             sub = done[done[col].notna()] if col in done else done.iloc[0:0]
             if len(sub) < 3:
+                if len(sub):
+                    no_trend[col] = 'no trend: %d analysed row(s), a trend needs 3' % len(sub)
                 continue
             sd = sub[col + '_sd'].astype(float).values if col + '_sd' in sub and sub[col + '_sd'].notna().all() \
                 else None
-            a, b, se_a, se_b = linear_trend(sub[x_name].astype(float), sub[col].astype(float), sd)
+            try:
+                a, b, se_a, se_b = linear_trend(sub[x_name].astype(float), sub[col].astype(float), sd)
+            except ValueError as exc:
+                no_trend[col] = '%s (%s: give bags recorded at different times, or see them by bag_index)' % (
+                    exc, x_name)
+                continue
             trends[col] = {'x': x_name, 'intercept': a, 'slope': b, 'intercept_se': se_a, 'slope_se': se_b,
                            'n': int(len(sub))}
             if figures:
@@ -277,6 +287,8 @@ class Campaign:
         for col, t in trends.items():
             md.append('| `%s` | %.4g +- %.2g | %.4g +- %.2g | %d | ![](trend_%s.png) |' % (
                 col, t['slope'], t['slope_se'], t['intercept'], t['intercept_se'], t['n'], _safe(col)))
+        for col, reason in no_trend.items():
+            md.append('| `%s` | %s | | | |' % (col, reason))
         if len(failed):
             md += ['', '## Failed bags', '']
             md += ['- `%s`: %s' % (r['bag'], r['reason']) for _, r in failed.iterrows()]
@@ -290,7 +302,7 @@ class Campaign:
         with open(os.path.join(self.out_dir, 'summary.html'), 'w', encoding='utf-8') as fh:
             fh.write('\n'.join(html) + '</body></html>\n')
         with open(os.path.join(self.out_dir, 'trends.json'), 'w', encoding='utf-8') as fh:
-            json.dump(trends, fh, indent=1)
+            json.dump(dict(trends, **{col: {'x': x_name, 'reason': r} for col, r in no_trend.items()}), fh, indent=1)
         return trends
 
     def _plot(self, sub, x_name, col, sd, trend):

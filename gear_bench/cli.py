@@ -1,7 +1,15 @@
 """`gear-bench` command line: one sub-command per module in gear_bench/commands/."""
-import argparse
-import importlib
-import sys
+import os
+
+# One BLAS thread per process, set before numpy loads: the analysis runs its own processes (a
+# diagnosis' hypotheses, a campaign's bags), and BLAS threads beside them only spin on two cores
+# (measured: a diagnosis of bench D's two-load bag 60 s with them, 40 s without). A user's setting wins.
+for _name in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_name, '1')
+
+import argparse  # noqa: E402 (after the thread settings)
+import importlib  # noqa: E402
+import sys  # noqa: E402
 
 # sub-command -> module in gear_bench.commands providing add_arguments(p) and run(args)
 COMMANDS = {

@@ -460,6 +460,8 @@ def shaft_tsas(time_s, pinion_angle_rad, wheel_angle_rad, signals, sample_rate_h
     if exact:
         th1 = _finite_1d('pinion_angle_rad', pinion_angle_rad)[keep]
         th2 = _finite_1d('wheel_angle_rad', wheel_angle_rad)[keep]
+        return _exact_shaft_tsas(t[keep], th1, th2, signals, fs, cutoff, f1, keep, z1 * samples_per_tooth,
+                                 z2 * samples_per_tooth)
     else:
         th1 = smooth_encoder_angle(pinion_angle_rad, fs, cutoff, counts_per_rev)[keep]
         th2 = smooth_encoder_angle(wheel_angle_rad, fs, cutoff, counts_per_rev)[keep]
@@ -477,6 +479,52 @@ def shaft_tsas(time_s, pinion_angle_rad, wheel_angle_rad, signals, sample_rate_h
         out.append(ShaftTsa(pin, whl, cutoff, f1, f2, float(np.std(xf)), float(np.mean(xf)),
                             float(sync.max()), float(np.sqrt(np.mean((xf - sync) ** 2)))))
     return out
+
+
+def _exact_shaft_tsas(t, th1, th2, signals, fs, cutoff, f1, keep, n1, n2):
+    """shaft_tsas on a model's exact angles: the signals band-limited together and each shaft's angle grid
+    (the interpolation of :func:`resample_to_angle`) found once for all of them."""
+    x = np.vstack([np.asarray(v, dtype=float) for v in signals])
+    if not np.all(np.isfinite(x)):
+        raise ParameterError('signals', 'a non-finite sample', 'finite samples only')
+    sos = _butter_sos(4, cutoff, fs)
+    xf = signal.sosfiltfilt(sos, x, axis=-1)[:, keep]
+    f2 = shaft_frequency_hz(t, th2)
+    tsas = [_AngleGrid(th, n).tsas(xf) for th, n in ((th1, n1), (th2, n2))]
+    std, mean, top = np.std(xf, axis=1), np.mean(xf, axis=1), np.max(xf, axis=1)
+    return [ShaftTsa(tsas[0][i], tsas[1][i], cutoff, f1, f2, float(std[i]), float(mean[i]), float(top[i]), 0.0)
+            for i in range(x.shape[0])]
+
+
+class _AngleGrid:
+    """The uniform angle grid of a shaft's whole revolutions and the linear interpolation onto it
+    (:func:`resample_to_angle` and :func:`time_synchronous_average`, for many signals at once)."""
+
+    def __init__(self, angle_rad, samples_per_rev):
+        a = np.asarray(angle_rad, dtype=float)
+        if np.any(np.diff(a) <= 0):
+            raise ParameterError('angle_rad', 'not increasing', 'a shaft turning forward')
+        n = int(samples_per_rev)
+        step = TWO_PI / n
+        k = np.arange(int(np.ceil(a[0] / step)), int(np.floor(a[-1] / step)) + 1)
+        grid = k * step
+        first = (-int(np.round(grid[0] / step))) % n
+        self.n, self.n_rev = n, (grid.size - first) // n
+        if self.n_rev < 1:
+            raise ParameterError('angle_rad', 'span %.4g rev' % ((grid[-1] - grid[0]) / TWO_PI),
+                                 'at least one whole revolution of the shaft; record longer')
+        grid = grid[first:first + self.n_rev * n]
+        self.index = np.clip(np.searchsorted(a, grid, side='right') - 1, 0, a.size - 2)
+        self.weight = (grid - a[self.index]) / (a[self.index + 1] - a[self.index])
+
+    def tsas(self, x):
+        """Tsa of each row of ``x`` (signals x samples)."""
+        xg = x[:, self.index] * (1.0 - self.weight) + x[:, self.index + 1] * self.weight
+        revs = xg.reshape(x.shape[0], self.n_rev, self.n)
+        mean = revs.mean(axis=1)
+        rms = np.sqrt(np.mean((revs - mean[:, None, :]) ** 2, axis=(1, 2)))
+        angle = np.arange(self.n) * (TWO_PI / self.n)
+        return [Tsa(angle, mean[i], self.n_rev, float(rms[i])) for i in range(x.shape[0])]
 
 
 @dataclass(frozen=True)

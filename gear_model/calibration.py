@@ -40,12 +40,15 @@ __all__ = ['CalibrationParameter', 'PARAMETERS', 'Calibration', 'calibrate', 'ap
 
 #: The model's relative uncertainty before any calibration: DTE, and acceleration (the mount's
 #: mode anywhere in 1.5-10 kHz changes the path's gain at 4 fm by up to ~30 %).
-DEFAULT_TOLERANCE = {'dte': 0.03, 'accel': 0.3, 'torque': 0.3}
+#: The input torque: what a rigid-shaft model predicts of it above the drive's loop bandwidth is the
+#: low-passed drive torque only (gear_model.replay), so before a calibration has measured what the
+#: bench's drive and meter leave there (its discrepancy floor) the measured torque is its own tolerance.
+DEFAULT_TOLERANCE = {'dte': 0.03, 'accel': 0.3, 'torque': 1.0}
 #: ... and while a calibration fits the chain (the path is then a parameter, not an uncertainty).
-CALIBRATION_TOLERANCE = {'dte': 0.03, 'accel': 0.03, 'torque': 0.3}
-#: The input torque's relative tolerance, never calibrated: a healthy run with a rigid input shaft has
-#: no torque at the mesh harmonics to measure the meter's dynamic response on (its bandwidth is known
-#: to a factor ~2: 30 % in amplitude and phase at the mesh harmonics).
+CALIBRATION_TOLERANCE = {'dte': 0.03, 'accel': 0.03, 'torque': 1.0}
+#: The input torque's relative tolerance after a calibration (which measures the discrepancy floor):
+#: the meter's dynamic response at the mesh harmonics is not calibrated by a healthy run with a rigid
+#: input shaft (its bandwidth is known to a factor ~2: 30 % in amplitude and phase there).
 TORQUE_TOLERANCE = 0.3
 #: Smallest relative uncertainty a calibration claims.
 MIN_TOLERANCE = 0.02
@@ -273,7 +276,7 @@ def chain_form_parameters(chain, keys):
     out = []
     for key in keys:
         choices = CHAIN_FORMS[key]
-        out.append(FreeParameter(key, '-', 0, len(choices) - 1, kind='form',
+        out.append(FreeParameter(key, '-', 0, len(choices) - 1, kind='form', profiled=True,
                                  prior_centre=choices.index(chain.value(key))))
     return tuple(out)
 

@@ -31,6 +31,10 @@ The diagnosis sees only what a real bench records (a Measurement).
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
+import threading
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -74,6 +78,8 @@ FULLY_EXPLAINED = 0.9
 #: the fits search the nuisances within NUISANCE_BOUND_SD.
 NUISANCE_LIMIT_SD = 3.0
 NUISANCE_BOUND_SD = 5.0
+#: Most processes a diagnosis runs its hypotheses on by default (this machine kind has 2 cores).
+MAX_WORKERS = 2
 
 
 @dataclass(frozen=True)
@@ -514,7 +520,7 @@ def _starts(hypothesis, values, n_turns):
     return starts
 
 
-def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=FIT_WHEEL_REVOLUTIONS):
+def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=FIT_WHEEL_REVOLUTIONS, workers=None):
     """Find the physical effect (or the calibration) the model is missing (module docstring).
 
     Parameters
@@ -528,6 +534,8 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     hypotheses : sequence of Hypothesis, optional
         Default: :func:`effect_hypotheses` and :func:`recalibration_hypothesis`.
     fit_wheel_revolutions : int
+    workers : int, optional
+        Processes the sweeps and refinements run on (:func:`_workers`; the result does not depend on it).
 
     Returns
     -------
@@ -547,11 +555,15 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     null = _fit_null(problem)
     if hypotheses is None:
         hypotheses = effect_hypotheses(model) + [recalibration_hypothesis(model, chain)]
-    swept = _sweep(problem, hypotheses, null)
+    workers = _workers(workers)
+    swept, replays = _sweep(problem, hypotheses, null, workers)
     refined = _chosen_for_refinement(swept, null)
     judge = _Judge(problem, null, before, _floors(comparison), n_cond)
-    candidates = [judge.refined(h, values, n_sweep) if h.name in refined else judge.swept(h, values, cost, n_sweep)
-                  for cost, h, values, n_sweep in swept]
+    chosen = [item for item in swept if item[1].name in refined]
+    results, forked = _in_workers(_refine_task, dict(judge=judge, chosen=chosen), len(chosen), workers)
+    candidates = [c for c, _ in results] + [judge.swept(h, values, cost, n_sweep)
+                                             for cost, h, values, n_sweep in swept if h.name not in refined]
+    replays += sum(n for _, n in results) if forked else 0
     candidates.sort(key=lambda c: (not c.refined, -c.delta_bic))
     candidates = [replace(c, evidence=_evidence(c, hypotheses, comparison)) for c in candidates]
     families = list(null.families)
@@ -563,7 +575,7 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     return Diagnosis(conditions=conditions, candidates=tuple(candidates), verdict=verdict,
                      residual_to_floor_ratio=null.evaluation.ratio, families=tuple(families), words=words,
                      warnings=tuple(measurement.warnings) + tuple(comparison.warnings),
-                     n_simulations=comparison.n_replays,
+                     n_simulations=comparison.n_replays + replays,
                      mesh_phase_rad=_verdict_mesh_phase(candidates, verdict, null.evaluation),
                      settings={'calibrated': settings['calibrated'], 'tolerance': settings['tolerance'],
                                'accel_gain_sd': settings['accel_gain_sd'], 'chain': chain.source,
@@ -571,29 +583,91 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
                                'discrepancy_floor': bool(settings['discrepancy'])})
 
 
-def _sweep(problem, hypotheses, null):
+def _sweep(problem, hypotheses, null, workers):
     """Coarse sweep of every hypothesis on the fit windows, the nuisances at their prior centres (the
-    null's fitted values may have been dragged by the effect the model lacks): ``[(cost, hypothesis,
-    values, replays)]``, cheapest first."""
-    centres = problem.centres()
+    null's fitted values may have been dragged by the effect the model lacks): ``([(cost, hypothesis,
+    values, evaluations)], replays)``, cheapest first."""
     teeth = _suspect_wheel_teeth(null.evaluation, problem.comparison)
-    swept = []
-    for hypothesis in hypotheses:
-        hypothesis = _with_tooth_guesses(hypothesis, teeth)
-        residual = problem.residual(hypothesis, 'window', fixed_nuisance={p.name: p.prior_centre
-                                                                           for p in problem.nuisance})
-        values = dict(centres, **sweep(residual, centres))
-        swept.append((residual.total_cost(values), hypothesis, values, residual.n_evaluations))
-    swept.sort(key=lambda item: item[0])
-    return swept
+    hypotheses = [_with_tooth_guesses(h, teeth) for h in hypotheses]
+    results, forked = _in_workers(_sweep_task, dict(problem=problem, hypotheses=hypotheses), len(hypotheses),
+                                  workers)
+    swept = sorted(((cost, h, values, n) for h, (cost, values, n, _) in zip(hypotheses, results)),
+                   key=lambda item: item[0])
+    return swept, sum(r[3] for r in results) if forked else 0
+
+
+def _sweep_task(index):
+    """Sweep of one hypothesis (in a worker): ``(cost, values, evaluations, replays)``."""
+    problem, hypothesis = _TASK['problem'], _TASK['hypotheses'][index]
+    centres = problem.centres()
+    start = problem.comparison.n_replays
+    residual = problem.residual(hypothesis, 'window', fixed_nuisance={p.name: p.prior_centre
+                                                                       for p in problem.nuisance})
+    values = dict(centres, **sweep(residual, centres))
+    return residual.total_cost(values), values, residual.n_evaluations, problem.comparison.n_replays - start
+
+
+def _refine_task(index):
+    """Refinement of one chosen hypothesis (in a worker): ``(Candidate, replays)``."""
+    judge = _TASK['judge']
+    _, hypothesis, values, n_sweep = _TASK['chosen'][index]
+    start = judge.problem.comparison.n_replays
+    candidate = judge.refined(hypothesis, values, n_sweep)
+    return candidate, judge.problem.comparison.n_replays - start
+
+
+#: What a worker of :func:`_in_workers` reads (set before the pool forks, so nothing is pickled to it).
+_TASK = {}
+
+
+def _workers(requested=None):
+    """Processes for the sweeps and refinements: ``requested``, else ``$GEAR_BENCH_WORKERS``, else the
+    cores (at most ``MAX_WORKERS``)."""
+    if requested is None:
+        requested = os.environ.get('GEAR_BENCH_WORKERS') or min(MAX_WORKERS, os.cpu_count() or 1)
+    try:
+        n = int(requested)
+    except (TypeError, ValueError):
+        raise ParameterError('workers', requested, 'an integer >= 1 (GEAR_BENCH_WORKERS or workers=)') from None
+    if n < 1:
+        raise ParameterError('workers', requested, 'an integer >= 1 (GEAR_BENCH_WORKERS or workers=)')
+    return n
+
+
+def _in_workers(task, state, n_items, workers):
+    """``([task(i) for i in range(n_items)], forked)``, on ``workers`` forked processes where that is safe.
+
+    The hypotheses of a diagnosis are independent: each worker forks with ``state`` (the comparison,
+    the hypotheses) in its memory and returns plain results. Serial with one worker, one item, in a
+    daemonic process (a dask worker: a campaign runs bags in parallel instead) or when other threads
+    run (a fork copies their locks, not the threads).
+    """
+    _TASK.clear()
+    _TASK.update(state)
+    try:
+        if workers <= 1 or n_items < 2 or multiprocessing.current_process().daemon \
+                or threading.active_count() > 1:
+            return [task(i) for i in range(n_items)], False
+        with ProcessPoolExecutor(max_workers=min(workers, n_items),
+                                 mp_context=multiprocessing.get_context('fork')) as pool:
+            return list(pool.map(task, range(n_items))), True
+    finally:
+        _TASK.clear()
+
+
+def _matches(hypothesis, null):
+    """True when the hypothesis' signature families hold ``MATCH_SHARE`` of the null's excess and one of
+    them is above its floor (an effect there must not be missed however the sweep started)."""
+    labels = _labels(hypothesis)
+    return (hypothesis.kind == 'effect' and _signature_share(hypothesis, null) >= MATCH_SHARE
+            and any(f['above_floor'] for f in null.families if f['family'] in labels))
 
 
 def _chosen_for_refinement(swept, null):
     """Names of the hypotheses refined: the ``REFINED_HYPOTHESES`` cheapest after the sweep, and every
-    one whose signature families hold ``MATCH_SHARE`` of the null's excess (so that an effect the
-    sweep started badly cannot be missed)."""
+    one that matches the null's excess (:func:`_matches`)."""
     names = {h.name for _, h, _, _ in swept[:REFINED_HYPOTHESES]}
-    names.update(h.name for _, h, _, _ in swept if h.kind == 'effect' and _signature_share(h, null) >= MATCH_SHARE)
+    names.update(h.name for _, h, _, _ in swept if _matches(h, null))
     return names
 
 
@@ -609,7 +683,7 @@ class _Judge:
     def refined(self, hypothesis, values, n_sweep):
         problem, null = self.problem, self.null
         share = _signature_share(hypothesis, null)
-        turns = START_TURNS if share >= MATCH_SHARE else 1
+        turns = START_TURNS if _matches(hypothesis, null) else 1
         fit, n_fit = problem.fit(hypothesis, _starts(hypothesis, values, turns))
         model, chain = problem.build(hypothesis, fit.values)
         after_eval = problem.comparison.evaluate(model, chain)[0]

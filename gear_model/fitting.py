@@ -15,6 +15,7 @@ normalised coordinates and returns the Gauss-Newton covariance, scaled by
 the reduced chi-square when that exceeds 1 (a residual above its floor
 means the floor under-states the misfit).
 """
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -40,8 +41,8 @@ class FreeParameter:
         Search range (physical units).
     kind : str
         ``'continuous'``, ``'phase'`` (periodic, 2 pi), ``'integer'`` (an index, e.g. a
-        tooth) or ``'form'`` (which of an effect's forms, an index: swept last, at the
-        values the other parameters swept to, and held by the least squares).
+        tooth) or ``'form'`` (which of an effect's forms, an index: the sweep runs for
+        each choice, the least squares holds it).
     log_scale : bool
         Fit ``log(value)`` (ranges spanning a factor or decades).
     guesses : tuple
@@ -50,6 +51,9 @@ class FreeParameter:
         Centre of a Gaussian prior (physical units).
     prior_sd : float or None
         Its standard deviation, of ``log(value)`` for log-scale parameters.
+    profiled : bool
+        A form chosen at every point the sweep tries (its choices change only how a
+        replay is compared, e.g. a chain form: no replay), not swept as a product.
     """
 
     name: str
@@ -61,6 +65,7 @@ class FreeParameter:
     guesses: tuple = ()
     prior_centre: float = None
     prior_sd: float = None
+    profiled: bool = False
 
     def _t(self, value):
         return math.log(value) if self.log_scale else float(value)
@@ -175,8 +180,10 @@ def sweep(residual, start=None):
     """Coarse coordinate sweep: integers over their values, phases over 6, others over 5 levels.
 
     Each parameter's best value is kept before the next one is swept
-    (integers first, then phases, then the rest, then the forms: which form
-    fits is judged at amplitudes that already fit).
+    (integers first, then phases, then the rest). With form parameters the
+    sweep runs once for every combination of their choices and keeps the
+    cheapest: which form fits can only be judged at amplitudes swept for it;
+    a ``profiled`` form is chosen at every point tried instead.
 
     Parameters
     ----------
@@ -193,14 +200,33 @@ def sweep(residual, start=None):
         values.setdefault(p.name, p.start())
         if p.kind in ('integer', 'form'):
             values[p.name] = int(round(values[p.name]))
-    for kind in ('integer', 'phase', 'continuous', 'form'):
+    forms = [p for p in residual.free if p.kind == 'form' and not p.profiled]
+    trials = []
+    for choice in itertools.product(*[p.grid() for p in forms]):
+        trial = _sweep_values(residual, dict(values, **{p.name: int(g) for p, g in zip(forms, choice)}))
+        trials.append((residual.total_cost(trial), trial))
+    return min(trials, key=lambda t: t[0])[1]
+
+
+def _sweep_values(residual, values):
+    """One coordinate sweep of the parameters that are not forms, from ``values``."""
+    profiled = [p for p in residual.free if p.kind == 'form' and p.profiled]
+    values = _with_profiled(residual, values, profiled)
+    for kind in ('integer', 'phase', 'continuous'):
         for p in (q for q in residual.free if q.kind == kind):
             trials = []
             for g in p.grid():
-                trial = dict(values)
-                trial[p.name] = int(g) if kind in ('integer', 'form') else float(g)
+                trial = _with_profiled(residual, dict(values, **{p.name: int(g) if kind == 'integer' else float(g)}),
+                                       profiled)
                 trials.append((residual.total_cost(trial), trial))
             values = min(trials, key=lambda t: t[0])[1]
+    return values
+
+
+def _with_profiled(residual, values, profiled):
+    """``values`` with each profiled form at its best choice."""
+    for p in profiled:
+        values = min((dict(values, **{p.name: int(g)}) for g in p.grid()), key=residual.total_cost)
     return values
 
 

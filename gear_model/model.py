@@ -454,6 +454,12 @@ class GearPairModel:
         self.effect_files = tuple(os.path.abspath(f) for f in effect_files)
         self._spec_cache = {}
 
+    def __getstate__(self):
+        """Pickled without the cache of built PlantSpecs (rebuilt on demand; a process pool's results)."""
+        state = dict(self.__dict__)
+        state['_spec_cache'] = {}
+        return state
+
     def _derived(self, params, effects, overrides):
         """A new model with other physics, the same chain and calibration record (already validated)."""
         model = GearPairModel(params, effects, self._gear_pair_path, overrides, effect_files=self.effect_files)

@@ -152,3 +152,27 @@ def test_dask_scheduler_and_workers_with_a_worker_killed_mid_campaign(endurance,
             p.kill()
             p.wait()
 
+
+
+def test_bags_with_one_start_time_still_get_their_reports_and_say_why_there_is_no_trend(tmp_path):
+    """Four independent bags recorded at the same time: the table and reports are written, each trend
+    column says why it has none (it ended in a LinAlgError traceback from linear_trend before)."""
+    from gear_bench.campaign import COLUMNS, Campaign, linear_trend
+    with pytest.raises(ValueError, match='no trend: every bag has the same 0'):
+        linear_trend([0.0, 0.0, 0.0], [1.0, 2.0, 3.0])
+    model = tmp_path / 'model.yaml'
+    model.write_text('gear_pair: %s\n' % os.path.join(REPO, 'config', 'gear_pair.yaml'))
+    campaign = Campaign(str(tmp_path / 'out'), str(model))
+    rows = [dict({c: None for c in COLUMNS}, bag='b%d' % i, bag_index=i, bag_sha256='%064d' % i, status='done',
+                 verdict='no_missing_effect', bag_time_s=0.0, pom_modulus_scale=1.0 + 0.01 * i,
+                 pom_modulus_scale_sd=0.01, damping_ratio=0.3, dte_rms_error_m=1e-7, residual_to_floor_ratio=1.0)
+            for i in range(4)]
+    frame = pd.DataFrame(rows)
+    campaign.write_table(frame)
+    trends = campaign.write_reports(frame, figures=False)
+    assert trends == {}
+    summary = (tmp_path / 'out' / 'summary.md').read_text()
+    assert '`pom_modulus_scale` | no trend: every bag has the same 0' in summary
+    with open(tmp_path / 'out' / 'trends.json') as fh:
+        assert 'no trend' in json.load(fh)['pom_modulus_scale']['reason']
+    assert (tmp_path / 'out' / 'summary.html').stat().st_size > 200

@@ -16,6 +16,7 @@ for a rolling start the test moves the truth into that frame with the
 recorded zero angle and the fitted mesh phase (which is checked first).
 """
 import math
+import os
 
 import numpy as np
 import pytest
@@ -105,6 +106,9 @@ def test_calibration_fits_the_drawn_bench(bench):
     for key in ('gear_pair.pinion.shaft_radius_m', 'gear_pair.design_backlash_m'):
         assert not estimate[key]['identified'], key
         assert any(key in w and 'identified by' in w for w in cal.words), key
+    # the paper's pair has no transmission error: which form the accelerometer has is not told, and said so
+    assert not cal.forms['accelerometer.response']['determined']
+    assert any('accelerometer.response' in w and 'not identifiable' in w for w in cal.words)
     assert cal.healthy, cal.words
     assert cal.after.ratio < cal.before.ratio
     if name == 'one_load':
@@ -202,3 +206,66 @@ def test_adding_the_fitted_effect_lowers_the_error_on_the_whole_bag(hidden):
     # the DTE error halves, or it was within a few floors and the effect brings it to the floor
     assert (after.dte_rms_error_m <= 0.5 * before.dte_rms_error_m
             or after.dte_rms_error_m <= 2.0 * floor), (before.dte_rms_error_m, after.dte_rms_error_m, floor)
+
+
+@pytest.mark.parametrize('response', ['relative_acceleration', 'mesh_deflection'])
+def test_calibration_picks_the_accelerometer_form_where_the_bag_can_tell(response, tmp_path):
+    """A pair with a static transmission error (E = 3 um at the mesh order): the two accelerometer
+    forms differ by ~(2 pi fm)^2 E at fm, and the calibration determines the bench's; the paper's pair
+    (E = 0) cannot tell them apart, and the calibration says so (test_calibration_fits_the_drawn_bench)."""
+    model = BASELINE.with_overrides({'gear_pair.static_transmission_error_m': 3e-6})
+    draw = draw_bench(BASELINE, 41, forms={'accelerometer_response': response,
+                                           'accelerometer_sampling': 'two_sample_mean'})
+    record(tmp_path / 'healthy', model, draw, [(600.0, 5.0, 2.5), (600.0, 10.0, 2.5)], seed=41, start='rest')
+    cal = calibrate(load_measurement(tmp_path / 'healthy'), model, DEFAULT_CHAIN)
+    form = cal.forms['accelerometer.response']
+    assert form['determined'] and form['value'] == response, form
+    assert cal.chain.value('accelerometer.response') == response
+    assert cal.calibrated_model().calibration['forms']['accelerometer.response']['determined']
+
+
+_OVALITY_SCRIPT = r'''
+import json, sys
+import numpy as np
+from gear_bench.bag_reader import load_measurement
+from gear_bench.other_bench import draw_bench, record
+from gear_model import effects
+from gear_model.calibration import calibrate
+from gear_model.chain import MeasurementChain
+from gear_model.compare import default_model_path
+from gear_model.diagnosis import diagnose
+from gear_model.model import GearPairModel
+effects.load_file(sys.argv[1])
+out, base = sys.argv[2], GearPairModel.from_yaml(default_model_path())
+draw = draw_bench(base, 43)
+ops = [(600.0, 10.0, 5.0)]
+record(out + '/healthy', base, draw, ops, seed=43, start='rolling')
+cal = calibrate(load_measurement(out + '/healthy'), base, MeasurementChain.from_mapping({}))
+model = cal.calibrated_model()
+# a phase at the sweep's grid edge (-pi), where the sweep's phase grid starts
+record(out + '/oval', base, draw, ops, effects={'pinion_ovality': {'amplitude_m': 6e-6, 'phase_rad': -3.0}},
+       seed=44, start='rest')
+result = diagnose(load_measurement(out + '/oval'), model, MeasurementChain.from_mapping(model.sensors))
+c = next(c for c in result.candidates if c.name == 'pinion_ovality')
+print(json.dumps({'verdict': result.verdict, 'parameters': c.parameters, 'refined': c.refined,
+                  'rank': [x.name for x in result.candidates].index('pinion_ovality') + 1}))
+'''
+
+
+def test_a_user_effect_whose_signature_holds_the_excess_is_refined_and_named(tmp_path):
+    """A user's two-parameter effect at 2 x the pinion order (6 um, phase -3.0 rad at the sweep grid's
+    edge) is refined from several starts because its signature holds the excess, and named with its
+    amplitude; the effect file is loaded as --effects-dir loads it (in a process of its own: the registry
+    is the process's)."""
+    import json
+    import subprocess
+    import sys
+    effect = os.path.join(os.path.dirname(__file__), 'data', 'pinion_ovality.py')
+    out = subprocess.run([sys.executable, '-c', _OVALITY_SCRIPT, effect, str(tmp_path)], capture_output=True,
+                         text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    assert doc['refined'], doc
+    assert (doc['verdict']['kind'], doc['verdict']['effect']) == ('missing_effect', 'pinion_ovality'), doc
+    assert abs(doc['parameters']['amplitude_m'] / 6e-6 - 1) < 0.15, doc['parameters']
+    assert abs((doc['parameters']['phase_rad'] + 3.0 + math.pi) % (2 * math.pi) - math.pi) < PHASE_TOLERANCE_RAD

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.fitting import FreeParameter, fit
+from gear_model.fitting import CachedResidual, FreeParameter, choose_forms, fit, refine, sweep
 
 
 def _toy_signal(values, angle):
@@ -64,3 +64,27 @@ def test_correlated_parameters_are_reported_as_correlated():
     result = fit(lambda v: (y - v['a'] - v['b']) / 0.01, free)
     assert result.values['a'] + result.values['b'] == pytest.approx(3.0, abs=1e-3)
     assert result.correlation['a', 'b'] < -0.99
+
+
+def test_a_form_is_chosen_among_its_choices_and_held_by_the_least_squares():
+    """Two forms of a signal (a sine or a square wave of the same amplitude): the sweep picks the form at
+    the amplitude it swept to, refine keeps it and fits the amplitude."""
+    angle = np.linspace(0, 2 * np.pi, 1000, endpoint=False)
+    forms = (np.sin(angle), np.sign(np.sin(angle)))
+    data = 1.7 * forms[1] + np.random.default_rng(2).normal(0, 0.05, angle.size)
+    free = (FreeParameter('amplitude', 'm', 0.1, 5.0), FreeParameter('shape', '-', 0, 1, kind='form'))
+    residual = CachedResidual(lambda v: (data - v['amplitude'] * forms[int(v['shape'])]) / 0.05, free)
+    result = refine(residual, sweep(residual))
+    assert result.values['shape'] == 1 and result.uncertainty['shape'] is None
+    assert result.values['amplitude'] == pytest.approx(1.7, rel=0.01)
+    assert choose_forms(residual, dict(result.values, shape=0))['shape'] == 1
+
+
+def test_a_parameter_on_its_bound_has_no_gauss_newton_sd_and_the_others_keep_theirs():
+    angle = np.linspace(0, 2 * np.pi, 500, endpoint=False)
+    data = 9.0 * np.sin(angle) + 0.5 + np.random.default_rng(4).normal(0, 0.1, angle.size)
+    free = (FreeParameter('amplitude', 'm', 0.0, 5.0), FreeParameter('offset', 'm', -2.0, 2.0))
+    result = fit(lambda v: (data - v['amplitude'] * np.sin(angle) - v['offset']) / 0.1, free)
+    assert result.values['amplitude'] == pytest.approx(5.0, abs=1e-3)
+    assert result.uncertainty['amplitude'] is None
+    assert 0.0 < result.uncertainty['offset'] < 0.2

@@ -26,6 +26,9 @@ def add_arguments(p):
                    help='write the model with the verdict\'s effect (or recalibration) fitted')
     p.add_argument('--fit-wheel-revolutions', type=int, default=FIT_WHEEL_REVOLUTIONS,
                    metavar='N', help='wheel revolutions per condition used by the fits (default %(default)s)')
+    p.add_argument('--workers', type=int, default=None, metavar='N',
+                   help='processes the hypotheses are fitted on (default: $GEAR_BENCH_WORKERS, else the cores, '
+                        'at most 2; the result does not depend on it)')
     add_window_argument(p)
     add_effects_dir_argument(p)
 
@@ -65,7 +68,8 @@ def run(args):
         if args.write:
             check_output(args.write, '--write')
         measurement, model, chain, model_path = load_inputs(args.bag, args.model, args.window, args.effects_dir)
-        result = diagnose(measurement, model, chain, fit_wheel_revolutions=args.fit_wheel_revolutions)
+        result = diagnose(measurement, model, chain, fit_wheel_revolutions=args.fit_wheel_revolutions,
+                          workers=args.workers)
     except (InputError, ParameterError) as exc:
         print('gear-bench diagnose: error: %s' % exc, file=sys.stderr)
         return 2

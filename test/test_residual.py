@@ -1,0 +1,104 @@
+"""gear_model.residual: the floors a residual is judged against, with known answers.
+
+A short bag of the paper's pair (made by this project's plant: these tests pin the
+estimators, not a diagnosis) is compared with the model that made it; a known
+excess is then added to the residual of one block and the estimators must find it
+where it was put.
+"""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gear_bench.bag_reader import load_measurement
+from gear_bench.synth_bag import synthesize_bag
+from gear_model.calibration import CALIBRATION_TOLERANCE
+from gear_model.chain import MeasurementChain
+from gear_model.compare import default_model_path
+from gear_model.model import GearPairModel
+from gear_model.residual import (Comparison, alias_families, discrepancy_floor, discrepancy_variances, family_chi2,
+                                 order_family)
+
+MODEL = GearPairModel.from_yaml(default_model_path())
+
+
+@pytest.fixture(scope='module')
+def comparison(tmp_path_factory):
+    bag = tmp_path_factory.mktemp('residual') / 'bag'
+    synthesize_bag(bag, MODEL, [(600.0, 6.0, 2.5)], seed=4, start='rolling', record_sensor_parameters=True)
+    measurement = load_measurement(bag)
+    chain = MeasurementChain.from_mapping(measurement.sensor_parameters)
+    return Comparison(measurement, MODEL, chain, CALIBRATION_TOLERANCE, accel_gain_sd=0.0,
+                      torque_covariance=np.zeros((4, 4)))
+
+
+def _with_excess(evaluation, comparison, block, family, variance, seed=0):
+    """The evaluation with complex noise of ``variance`` per order added to one family of one block."""
+    rng = np.random.default_rng(seed)
+    signal, shaft = block
+    z = comparison.geometry.z1 if shaft == 'pinion' else comparison.geometry.z2
+    residual = []
+    for i, per in enumerate(evaluation.residual):
+        per = dict(per)
+        orders = comparison.targets['full'][i].measured.orders[shaft]
+        mask = np.array([order_family(n, z) == family for n in orders])
+        noise = (rng.standard_normal(orders.size) + 1j * rng.standard_normal(orders.size)) * math.sqrt(variance / 2)
+        per[block] = per[block] + np.where(mask, noise, 0.0)
+        residual.append(per)
+    return replace(evaluation, residual=tuple(residual))
+
+
+def test_alias_families_are_where_mesh_harmonics_near_the_daq_rate_fold():
+    # 600 rpm at 50 kHz: 5000 samples per pinion revolution; 5000, 10000, 15000 mod 21 = 2, 4, 6
+    assert alias_families(5000.0, 21) == {2, 4, 6}
+    # 700 rpm: 4285.7 samples per revolution, no multiple lands on a whole order: nothing folds synchronously
+    assert alias_families(50_000 / (700 / 60), 21) == set()
+    # 900 rpm: 3333.3; only 3 x fs = 10000 samples is whole: family 4
+    assert alias_families(50_000 / 15.0, 21) == {4}
+
+
+def test_discrepancy_floor_finds_a_known_excess_in_its_family(comparison):
+    evaluation = comparison.evaluate(MODEL)[0]
+    block, family = ('dte', 'pinion'), 5
+    base = discrepancy_floor(evaluation, comparison)
+    residual = comparison.residuals['full']
+    orders = residual.targets[0].measured.orders['pinion']
+    sigma2 = float(np.mean(2.0 / residual.weights[0][block][orders % 21 == 5]))
+    added = _with_excess(evaluation, comparison, block, family, 20.0 * sigma2)
+    floor = discrepancy_floor(added, comparison)
+    found = floor[block][family]['variance'] - base[block][family]['variance']
+    # 9 orders x 1 condition: the excess is estimated within ~1/3 (the worst-condition mean of chi2 / 2 of 18 dof)
+    assert found == pytest.approx(20.0 * sigma2, rel=0.4), (found, sigma2)
+    assert floor[block][family]['spread'] > 0.0
+    far = [f for f in (8, 9, 10) if f in floor[block]]
+    assert all(floor[block][f]['variance'] < 3.0 * sigma2 + base[block][f]['variance'] for f in far)
+    # a family with no excess keeps (about) the floor the model left
+    assert floor['accel', 'wheel'] == base['accel', 'wheel']
+
+
+def test_a_comparison_judged_with_its_discrepancy_floor_is_at_its_floor(comparison):
+    evaluation = comparison.evaluate(MODEL)[0]
+    residual = comparison.residuals['full']
+    orders = residual.targets[0].measured.orders['pinion']
+    sigma2 = float(np.mean(2.0 / residual.weights[0]['dte', 'pinion'][orders % 21 == 3]))
+    added = _with_excess(evaluation, comparison, ('dte', 'pinion'), 3, 30.0 * sigma2, seed=1)
+    row = next(f for f in family_chi2(added, comparison) if f['family'] == 'pinion order 3')
+    assert row['above_floor'] and row['sensor'] in ('dte', 'best'), row
+    judged = comparison.with_floor(discrepancy=discrepancy_variances(discrepancy_floor(added, comparison)))
+    # the same residual against the floor it left: no family above it
+    row = next(f for f in family_chi2(added, judged) if f['family'] == 'pinion order 3')
+    assert not row['above_floor'], row
+    assert not any(f['above_floor'] for f in family_chi2(added, judged)), family_chi2(added, judged)[:3]
+
+
+def test_an_excess_one_sensor_alone_sees_is_above_the_floor(comparison):
+    """A transmission error an accelerometer of response mesh_deflection does not see: the family is
+    judged by the sensor in which it stands out, not averaged away by the other."""
+    evaluation = comparison.evaluate(MODEL)[0]
+    residual = comparison.residuals['full']
+    orders = residual.targets[0].measured.orders['pinion']
+    sigma2 = float(np.mean(2.0 / residual.weights[0]['dte', 'pinion'][orders % 21 == 0]))
+    added = _with_excess(evaluation, comparison, ('dte', 'pinion'), 0, 40.0 * sigma2, seed=2)
+    row = next(f for f in family_chi2(added, comparison) if f['family'] == 'mesh harmonics')
+    assert row['above_floor'] and row['sensor'] == 'dte', row
