@@ -23,6 +23,7 @@ range (:data:`PARAMETERS`), jointly, on the comparison of
 The calibrated model file holds the fitted values (``overrides``), the
 fitted chain (``sensors``) and a ``calibration`` section (docs/diagnosis.md).
 """
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -413,12 +414,12 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
     before = comparison.evaluate(model, chain)[0]
     free = free_parameters(model, chain, [p for p in parameters if p.key != GAIN_KEY])
     fitted, screened = _screen(comparison, model, chain, free)
-    residual = CachedResidual(residual_function(comparison, model, chain, 'window'), fitted)
-    start = _mode_start(residual, fitted)
-    window_fit = refine(residual, start, max_nfev=max_nfev)
-    # one more Gauss-Newton step on the whole bag: the estimate, its uncertainty and correlations
-    full = CachedResidual(residual_function(comparison, model, chain, 'full'), fitted)
-    final = refine(full, window_fit.values, max_nfev=2)
+    # fitted under each choice of a chain form the bag can tell apart: the bench's is the better fit
+    form_chains = dict(_form_chains(comparison, model, chain))
+    fits = {choices: _fit(comparison, model, form_chain, fitted, max_nfev) for choices, form_chain in form_chains.items()}
+    best = min(fits, key=lambda c: fits[c].cost + fits[c].prior_cost)
+    final, chain = fits[best], form_chains[best]
+    forms = _form_record(fits, best)
     values = dict(final.values)
     values.update({p.name: p.prior_centre for p in screened})
     cal_model, cal_chain = apply_values(model, chain, values)
@@ -451,8 +452,6 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
     # what the calibrated model still leaves (its tolerance applied) is the bench's discrepancy floor
     weighed = judged.with_floor(tolerance=tolerance)
     discrepancy = discrepancy_floor(weighed.evaluate(cal_model, cal_chain)[0], weighed)
-    forms, cal_chain = _chain_forms(weighed.with_floor(discrepancy=discrepancy_variances(discrepancy)),
-                                    cal_model, cal_chain)
     cov = _torque_covariance(final, fitted, free)
     cal = Calibration(model=cal_model, chain=cal_chain, estimates=estimates, correlation=final.correlation,
                       before=before, after=after, families=families, tolerance=tolerance, torque_covariance=cov,
@@ -462,28 +461,56 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
     return cal
 
 
-def _chain_forms(comparison, model, chain):
-    """Each chain form (:data:`CHAIN_FORMS`) judged on the bag: ``({key: {'value', 'determined', 'why'}}, chain)``.
+def _fit(comparison, model, chain, fitted, max_nfev):
+    """The calibration fit under one chain: least squares on the fit windows (the mount mode swept
+    first), then a Gauss-Newton step on the whole bag (the estimate, its uncertainty, correlations)."""
+    residual = CachedResidual(residual_function(comparison, model, chain, 'window'), fitted)
+    window_fit = refine(residual, _mode_start(residual, fitted), max_nfev=max_nfev)
+    full = CachedResidual(residual_function(comparison, model, chain, 'full'), fitted)
+    return refine(full, window_fit.values, max_nfev=2)
 
-    A form is determined when one choice beats every other by ``FORM_EVIDENCE`` of chi-square (the
-    chain then carries it); else it stays open (the chain keeps its value) and the diagnosis tries
-    each choice with every hypothesis.
-    """
-    out = {}
+
+def _form_chains(comparison, model, chain):
+    """``[(choices, chain)]``: the chain under every combination of the chain forms
+    (:data:`CHAIN_FORMS`) that changes the comparison of ``model``, else only ``chain`` (``choices`` a
+    tuple of ``(key, choice)``)."""
+    base = tuple((key, chain.value(key)) for key in CHAIN_FORMS)
+    options = []
     for key, choices in CHAIN_FORMS.items():
-        chi2 = {c: comparison.evaluate(model, chain.with_values({key: c}))[0].chi2 for c in choices}
-        best = min(chi2, key=chi2.get)
-        margin = min(v for c, v in chi2.items() if c != best) - chi2[best]
+        chi2 = [comparison.evaluate(model, chain.with_values({key: c}))[0].chi2 for c in choices]
+        options.append(choices if max(chi2) - min(chi2) > 1e-9 * max(chi2) else (chain.value(key),))
+    out = []
+    for combo in itertools.product(*options):
+        values = dict(zip(CHAIN_FORMS, combo))
+        out.append((tuple(values.items()), chain.with_values(values) if tuple(values.items()) != base else chain))
+    return out
+
+
+def _form_record(fits, best):
+    """``{key: {'value', 'determined', 'why'}}`` of each chain form from the fits under each choice.
+
+    A form is determined when the best fit beats the best fit with any other choice of it by
+    ``FORM_EVIDENCE`` of chi-square; else it is open and the diagnosis tries every choice.
+    """
+    cost = {c: f.cost + f.prior_cost for c, f in fits.items()}
+    out = {}
+    for i, (key, value) in enumerate(best):
+        rivals = [v for c, v in cost.items() if c[i][1] != value]
+        if not rivals:
+            out[key] = {'value': value, 'determined': False,
+                        'why': 'not identifiable from this run (its choices give the same comparison): %s'
+                               % _FORM_IDENTIFIED_BY[key]}
+            continue
+        margin = min(rivals) - cost[best]
         if margin >= FORM_EVIDENCE:
-            chain = chain.with_values({key: best})
-            out[key] = {'value': best, 'determined': True,
-                        'why': 'chi-square %.0f lower than with %s' % (margin, ' or '.join(c for c in choices
-                                                                                 if c != best))}
+            out[key] = {'value': value, 'determined': True,
+                        'why': 'the calibration fits this run with chi-square %.0f lower than with any other '
+                               'choice' % margin}
         else:
-            out[key] = {'value': chain.value(key), 'determined': False,
-                        'why': 'not identifiable from this run (chi-square differs by %.1f): %s' % (
-                            margin, _FORM_IDENTIFIED_BY[key])}
-    return out, chain
+            out[key] = {'value': value, 'determined': False,
+                        'why': 'not identifiable from this run (the choices fit within a chi-square of %.1f): %s'
+                               % (margin, _FORM_IDENTIFIED_BY[key])}
+    return out
 
 
 _FORM_IDENTIFIED_BY = {

@@ -53,6 +53,8 @@ class Signature:
         shaft -> int array of the orders kept (module docstring).
     spectra : dict
         (signal, shaft) -> complex amplitudes at ``orders[shaft]``.
+    torque : gear_model.analysis.ShaftTsa
+        Of the input torque.
     """
 
     dte: an.ShaftTsa
@@ -61,6 +63,7 @@ class Signature:
     z2: int
     orders: dict
     spectra: dict
+    torque: an.ShaftTsa = None
 
     def frequencies_hz(self, shaft):
         """Frequency of each order of ``shaft`` at the mean running speed [Hz]."""
@@ -94,7 +97,7 @@ def _signature(dte, accel, torque, z1, z2, deflection=None):
         for shaft in ('pinion', 'wheel'):
             c = an.order_spectrum(getattr(tsa, shaft).mean)[1]
             spectra[signal, shaft] = c[orders[shaft]]
-    return Signature(dte, accel, z1, z2, orders, spectra)
+    return Signature(dte, accel, z1, z2, orders, spectra, torque)
 
 
 def measured_signature(measurement, sl, geometry):

@@ -11,3 +11,25 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+
+import pytest  # noqa: E402
+
+#: The test tiers (markers declared in setup.cfg): every module of a tier, in one place. The quick tier
+#: (`scripts/test.sh --quick`) is everything else plus gear_model's doctests.
+TIERS = {
+    'ros': ('test_nodes.py', 'test_launcher.py', 'test_faults.py', 'test_recorder.py', 'test_analyzer_node.py',
+            'test_lockstep_metrics.py', 'test_effect_loop.py', 'test_packaging.py', 'test_dashboard.py'),
+    'browser': ('test_dashboard.py',),
+    'dask': ('test_campaign.py',),
+    'slow': ('test_diagnosis.py', 'test_devbench.py', 'test_effect_loop.py', 'test_campaign.py', 'test_paper_check.py',
+             'test_bag_damage.py'),
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark each test with the tiers of its module (TIERS)."""
+    for item in items:
+        name = item.path.name
+        for marker, modules in TIERS.items():
+            if name in modules:
+                item.add_marker(getattr(pytest.mark, marker))

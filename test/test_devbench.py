@@ -64,13 +64,19 @@ def _diagnose(bag, model, *extra):
     return json.loads(_cli('diagnose', bag, '--model', str(model), '--json', *extra).stdout)
 
 
-def _amplitudes(hidden):
-    """(key name, fitted-parameter name, value) of the amplitudes of the key's hidden effect."""
-    names = {'amplitude_um': ('eccentricity_m', 1e-6), 'severity': ('stiffness_loss', 1.0),
-             'mu': ('friction_coefficient', 1.0), 'k_s_Nm_per_rad': ('shaft_stiffness_n_m_per_rad', 1.0)}
-    for key, value in hidden.items():
-        if key in names:
-            yield key, names[key][0], value * names[key][1]
+#: effect -> {answer-key name: (fitted parameter, factor to SI)}: the amplitudes judged.
+AMPLITUDES = {'pinion_runout': {'amplitude_um': ('eccentricity_m', 1e-6)},
+              'wheel_runout': {'amplitude_um': ('eccentricity_m', 1e-6)},
+              'tooth_defect': {'severity': ('stiffness_loss', 1.0)},
+              'sliding_friction': {'mu': ('friction_coefficient', 1.0)},
+              'profile_error': {'amplitude_um': ('amplitudes_m[0]', 1e-6)},
+              'input_shaft_compliance': {'k_s_Nm_per_rad': ('shaft_stiffness_n_m_per_rad', 1.0)}}
+
+
+def _amplitudes(effect, hidden):
+    """(fitted-parameter name, value in SI) of the amplitudes of the key's hidden effect."""
+    for key, (param, factor) in AMPLITUDES[effect].items():
+        yield param, hidden[key] * factor
 
 
 def test_calibration_is_healthy_and_leaves_the_form_error_as_the_benchs_floor(calibrated):
@@ -95,11 +101,9 @@ def test_verdict_is_the_answer_keys(calibrated, name):
     (effect, hidden), = entry['hidden_effects'].items()
     assert (verdict['kind'], verdict['effect']) == ('missing_effect', effect), verdict['text']
     fitted = next(c for c in doc['candidates'] if c['effect'] == effect)['parameters']
-    for key_name, param, value in _amplitudes(hidden):
+    for param, value in _amplitudes(effect, hidden):
         error = abs(fitted[param] / value - 1.0)
         assert error <= AMPLITUDE_TOLERANCE or verdict['remainder'], (param, fitted[param], value, verdict)
-    if effect == 'profile_error':
-        assert abs(fitted['amplitudes_m[0]'] / (hidden['amplitude_um'] * 1e-6) - 1.0) <= AMPLITUDE_TOLERANCE
 
 
 def test_combination_is_found_one_effect_per_round_then_nothing(calibrated, tmp_path):

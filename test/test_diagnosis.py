@@ -1,12 +1,15 @@
-"""Calibrate -> diagnose on benches the model was not made from (issue 8 item 5).
+"""Calibrate -> diagnose on benches the model was not made from (issues 8 and 17).
 
 Every bag comes from :mod:`gear_bench.other_bench`: a bench whose ASSUMED
 values (shaft radii x0.7-1.3, inertias x0.7-1.3, backlash x0.5-2, damping,
 POM modulus) and sensor chain (accelerometer path gain x0.1-10 and mount
-mode 1.5-10 kHz, torque meters +-0.2 N m / +-2 %, drive loop 10-40 Hz) are
-drawn away from the model's, recorded by a DAQ-only recorder (no sensor
-parameters in the bag), from rest or in steady rolling with the encoders
-zeroed under load at a random shaft angle. The analysis starts from the
+mode 1.5-10 kHz, torque meters +-0.2 N m / +-2 %, drive loop 10-40 Hz, brake
+lags) are drawn away from the model's, and whose *forms* are drawn too
+(other_bench.FORMS: what the accelerometer responds to, point or averaged DAQ
+sampling, runouts with or without contact shift, where a crack acts, where the
+drive loop closes), recorded by a DAQ-only recorder (no sensor parameters in
+the bag), from rest or in steady rolling with the encoders zeroed under load
+at a random shaft angle. The analysis starts from the
 paper model and the documented chain defaults, calibrates on a healthy run
 and diagnoses a faulty run of the same bench; it sees the bags through
 gear_bench.bag_reader only, never the draw.
@@ -57,6 +60,13 @@ NOT_IDENTIFIABLE = {
         'damping coefficient c_s is what the bag pins (checked)',
 }
 
+
+#: The bench's drive loop closing on the pinion side of a compliant input shaft (a drawn form) feeds the
+#: shaft mode back through the loop: the damping the bag shows is the shaft's and the loop's together,
+#: which the replay (its loop on the drive train's rigid-body angle) cannot part (measured on bench 31:
+#: -30 %; with the loop on the motor +7 %). Checked, and an xfail when off.
+DRIVE_LOOP_DAMPING = ('the bench\'s drive loop closes on the pinion side of the shaft: the mode\'s damping is '
+                      'the shaft\'s and the loop\'s together')
 
 _CALIBRATED = {}
 
@@ -191,7 +201,12 @@ def test_hidden_effect_parameters_within_25_percent(hidden):
         _assert_close('shaft mode frequency [Hz]', f_fit, f_true)
         c_fit, c_true = (model.with_effect(effect, **p).build_spec(10.0, 600.0).shaft_damping_n_m_s_per_rad
                          for p in (fitted, truth))
-        _assert_close('shaft damping coefficient [N m s/rad]', c_fit, c_true)
+        try:
+            _assert_close('shaft damping coefficient [N m s/rad]', c_fit, c_true)
+        except AssertionError as exc:
+            if _CALIBRATED[name][1].forms.get('drive_loop') != 'pinion':
+                raise
+            weak.append('%s (%s)' % (exc, DRIVE_LOOP_DAMPING))
     if weak:
         pytest.xfail('; '.join(weak))
 

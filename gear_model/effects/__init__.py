@@ -23,6 +23,7 @@ import inspect
 import os
 import sys
 import traceback
+import types
 
 from gear_model.effects.base import (ENTRY_KINDS, LOAD_SCALINGS, SIGNATURE_KINDS, Effect, EffectParameter,
                                      contract_problems)
@@ -40,6 +41,8 @@ CATALOGUE = (
 )
 #: Entry-point group of effects shipped as pip packages (the value: a module or an Effect subclass).
 ENTRY_POINT_GROUP = 'gear_bench.effects'
+#: The package the modules of effect files are registered under (``<package>.<file>_<hash>``).
+USER_PACKAGE = 'gear_bench_user_effects'
 
 
 class EffectError(ParameterError):
@@ -130,7 +133,9 @@ def load_file(path):
     if not os.path.isfile(path) or not path.endswith('.py'):
         raise EffectError('effect file', path, 'the path of an existing Python file (.py) with an Effect subclass')
     digest = hashlib.sha1(path.encode()).hexdigest()[:10]
-    module_name = 'gear_bench_user_effects.%s_%s' % (os.path.splitext(os.path.basename(path))[0], digest)
+    module_name = '%s.%s_%s' % (USER_PACKAGE, os.path.splitext(os.path.basename(path))[0], digest)
+    # the namespace the file's module lives in, so that its classes pickle by name (a diagnosis' workers)
+    sys.modules.setdefault(USER_PACKAGE, types.ModuleType(USER_PACKAGE))
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[module_name] = module
