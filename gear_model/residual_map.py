@@ -214,7 +214,9 @@ def _literature(family):
                      'damage spread over several teeth)' % (n, shaft, shaft))
     if family['seen_by'] == 'DTE only' and family['accel_better_share'] > 0.5:
         words.append('seen by the encoders only, where the accelerometer is the more sensitive sensor: an error of '
-                     'the angle measurement (encoder disc eccentricity, coupling runout), not a motion of the gears')
+                     'the angle measurement (encoder disc eccentricity, coupling runout), not a motion of the gears; '
+                     'or a transmission error an accelerometer that responds to the mesh deflection does not see '
+                     '(chain form accelerometer.response = mesh_deflection)')
     if family['seen_by'] == 'acceleration only' and family['accel_better_share'] < 0.5:
         words.append('seen by the accelerometer only, where the encoders are the more sensitive sensor: a vibration '
                      'the rotation does not show (housing or bearing resonance, the accelerometer path)')
