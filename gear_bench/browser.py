@@ -1,6 +1,6 @@
 """Headless Chromium driven through the DevTools protocol: what the dashboard drew.
 
-Used by the dashboard's browser tests and ``gear-bench bench-benchmark
+Used by the dashboard's browser tests and ``gear-bench benchmark bench
 --dashboard``. Needs the ``chromium`` executable (Debian package; scripts/
 test.sh installs it when missing) and ``websockets``.
 """

@@ -236,3 +236,21 @@ def test_a_bag_started_under_load_compares_the_fluctuation_only(model, tmp_path)
     offset = (angle - m['mesh_phase_rad']) / pitch
     assert abs(offset - round(offset)) < 0.01          # the model's teeth put where the plant's were
     assert m['dte_rms_error_m'] < 0.05 * m['dte_rms_measured_m']
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, '-m', 'gear_bench.cli', *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_benchmarks_are_sub_commands_of_one_command_and_the_old_names_say_they_are_deprecated():
+    listed = _cli('benchmark', '--help')
+    assert listed.returncode == 0
+    for name in ('plant', 'bench', 'calibrate', 'diagnose', 'campaign'):
+        assert name in listed.stdout, listed.stdout
+    for sub in ('plant', 'bench', 'calibrate', 'diagnose', 'campaign'):
+        assert '--json' in _cli('benchmark', sub, '--help').stdout, sub
+    top = _cli('--help').stdout
+    for old, new in (('bench-benchmark', 'bench'), ('calibrate-benchmark', 'calibrate'),
+                     ('diagnose-benchmark', 'diagnose'), ('campaign-benchmark', 'campaign')):
+        assert old in top and 'deprecated: gear-bench benchmark %s' % new in ' '.join(top.split()), old

@@ -1,4 +1,4 @@
-"""`gear-bench bench-benchmark`: CPU per node in real time at 50 kHz, and the lockstep speed-up.
+"""`gear-bench benchmark bench`: CPU per node in real time at 50 kHz, and the lockstep speed-up.
 
 1. Real time: the whole suite with the recorder for ``--duration`` s of bench
    time; CPU % of each node process from /proc/<pid>/stat (utime + stime over

@@ -1,7 +1,7 @@
-"""`gear-bench calibrate-benchmark`: time a calibration of a 10 s two-load bag from another bench.
+"""`gear-bench benchmark calibrate`: time a calibration of a 10 s two-load bag from another bench.
 
 Records a healthy run (5 and 10 N m at 600 rpm, 5 s each) on the bench of
-``diagnose-benchmark`` (drawn away from the model's nominal values) and
+``benchmark diagnose`` (drawn away from the model's nominal values) and
 times ``calibrate`` of the paper model on it. Prints the wall time (target
 <= 120 s on the project's 2-core machine), the number of model replays, and
 the fitted values next to the drawn ones.

@@ -1,4 +1,4 @@
-"""`gear-bench campaign-benchmark [--bags 40]`: wall time of a campaign with 1 and with 2 workers.
+"""`gear-bench benchmark campaign [--bags 40]`: wall time of a campaign with 1 and with 2 workers.
 
 Writes the synthetic endurance bags (gear_bench/endurance.py, 2.5 s each),
 calibrates once, then runs the same campaign twice on a LocalCluster, with 1

@@ -1,4 +1,4 @@
-"""`gear-bench diagnose-benchmark`: time a diagnosis of a 10 s two-load bag from another bench.
+"""`gear-bench benchmark diagnose`: time a diagnosis of a 10 s two-load bag from another bench.
 
 Draws a bench away from the model's nominal values
 (:func:`gear_bench.other_bench.draw_bench`), records a healthy run and a
