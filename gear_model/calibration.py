@@ -31,8 +31,7 @@ import numpy as np
 
 from gear_model.fitting import IDENTIFIED_SD_RATIO, CachedResidual, FreeParameter, refine
 from gear_model.parameters import ParameterError
-from gear_model.residual import (BLOCKS, TORQUE_KEYS, Comparison, discrepancy_floor, discrepancy_variances,
-                                 family_chi2)
+from gear_model.residual import (BLOCKS, TORQUE_KEYS, Comparison, discrepancy_floor, family_chi2)
 from gear_model.sensors import AccelerometerModel
 
 __all__ = ['CalibrationParameter', 'PARAMETERS', 'Calibration', 'calibrate', 'apply_values', 'settings_of',

@@ -3,7 +3,6 @@
 Every case runs real node processes. Waits are on events (the recorder's
 sidecar counts, status messages, process exits), not on wall time.
 """
-import json
 import math
 import os
 import signal

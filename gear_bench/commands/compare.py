@@ -17,7 +17,6 @@ import numpy as np
 import yaml
 
 from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, add_window_argument, check_output, load_inputs, load_model
-from gear_model import analysis as an
 from gear_model.compare import compare_history
 from gear_model.geometry import GearGeometry
 from gear_model.parameters import ParameterError
