@@ -1,4 +1,5 @@
 """ament_python package gear_bench (ROS nodes, CLI) with the gear_model library."""
+import ast
 import glob
 import os
 
@@ -6,11 +7,17 @@ from setuptools import find_packages, setup
 
 PACKAGE = 'gear_bench'
 
-# One entry per ROS node executable (one node per file in gear_bench/nodes/).
-NODES = [
-    'servo_drive', 'brake', 'gear_pair', 'encoders', 'torque_meters',
-    'accelerometer', 'analyzer', 'recorder', 'dashboard', 'foxglove_bridge',
-]
+
+def _nodes():
+    """gear_bench.nodes.NODES (read, not imported: the build needs no ROS): one executable per node."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    with open(os.path.join(here, PACKAGE, 'nodes', '__init__.py'), encoding='utf-8') as fh:
+        tree = ast.parse(fh.read())
+    return next(ast.literal_eval(n.value) for n in tree.body
+                if isinstance(n, ast.Assign) and n.targets[0].id == 'NODES')
+
+
+NODES = _nodes()
 
 
 def _files(pattern):

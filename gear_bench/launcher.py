@@ -33,14 +33,13 @@ import gear_bench
 from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, SideNode
 from gear_bench import recording
 from gear_bench.nodes.analyzer import PLOT_METRICS
+from gear_bench.nodes import SUITE     # the bench nodes in start order (gear_pair last: it gates its start)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
 from gear_model import blocks, effects
 from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ServoDrive,
                                   ServoDriveParameters, load_scenario)
 from gear_model.parameters import ParameterError
 
-#: bench nodes in start order (gear_pair last: it gates its start on its subscribers)
-SUITE = ('servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer', 'analyzer', 'gear_pair')
 #: nodes that take the scenario file as a program (docs/nodes.md "Setpoint sources")
 PROGRAM_NODES = ('gear_pair', 'servo_drive', 'brake')
 #: measured block topic (relative to the namespace) each node publishes

@@ -50,6 +50,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, String
 
+from gear_bench.nodes import BENCH_NODES
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
 
@@ -201,9 +202,6 @@ def _overrides(node):
     return {name: p.value for name, p in node._parameter_overrides.items()}
 
 
-#: Node names of the bench suite (sections of config/bench.yaml are keyed by them).
-BENCH_NODES = ('gear_pair', 'servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer',
-               'analyzer', 'recorder')
 
 
 def _warn_unknown_sections(node, argv):

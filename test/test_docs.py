@@ -11,9 +11,12 @@ import re
 import pytest
 import yaml
 
+from gear_bench.nodes import NODES
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DOCUMENTED = ('gear_pair', 'servo_drive', 'brake', 'encoders', 'torque_meters', 'accelerometer', 'dashboard',
-              'foxglove_bridge')
+#: Every node has its parameter table in docs/nodes.md but the analyzer's (docs/analysis.md) and the
+#: recorder's (docs/recording.md).
+DOCUMENTED = tuple(n for n in NODES if n not in ('analyzer', 'recorder'))
 
 
 def _tables():

@@ -22,15 +22,6 @@ PREFIX = sys.prefix
 SHARE = os.path.join(PREFIX, 'share', 'gear_bench')
 
 
-def setup_py_value(name):
-    """Literal assigned to ``name`` at the top level of setup.py."""
-    tree = ast.parse(open(os.path.join(REPO, 'setup.py')).read())
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and any(getattr(t, 'id', None) == name for t in node.targets):
-            return ast.literal_eval(node.value)
-    raise KeyError(name)
-
-
 def setup_py_version():
     """version= of the setup() call in setup.py."""
     tree = ast.parse(open(os.path.join(REPO, 'setup.py')).read())
@@ -40,7 +31,7 @@ def setup_py_version():
     raise KeyError('version')
 
 
-NODES = setup_py_value('NODES')
+from gear_bench.nodes import NODES  # noqa: E402 (setup.py reads the same list)
 
 
 def test_ament_index_marker_and_package_xml_installed():
