@@ -25,6 +25,7 @@ import websockets
 from gear_bench.browser import Browser, chromium_path, free_port
 from gear_bench.dashboard_server import DashboardServer
 from gear_bench.dashboard_state import DashboardState
+from processes import stop
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CHROMIUM = chromium_path()
@@ -127,14 +128,8 @@ def live(tmp_path_factory):
     browser = Browser(url, str(out))
     yield {'ports': ports, 'browser': browser, 'out': out, 'proc': proc}
     browser.close()
-    proc.terminate()
-    try:
-        proc.communicate(timeout=60)
-    except subprocess.TimeoutExpired:    # its 600 s bench must not run on into the next modules
-        proc.send_signal(signal.SIGUSR1)
-        time.sleep(1.0)
-        proc.kill()
-        out = proc.communicate(timeout=30)[0]
+    code, out, _ = stop(proc, signal.SIGTERM, 60)    # its 600 s bench must not run on into the next modules
+    if code == 'hung':
         pytest.fail('gear-bench up still running 60 s after SIGTERM; killed; its output (with its '
                     'stacks):\n%s' % out[-6000:])
 

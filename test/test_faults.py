@@ -23,6 +23,7 @@ from gear_bench.commands import bag_recover
 from gear_bench.launcher import SUITE
 from gear_bench.ros_io import DEFAULT_QOS
 from gear_model.blocks import parse_sample_label
+from processes import stop
 from test_nodes import Collector, Procs, context, exited_cleanly, status_values  # noqa: F401 (context: a fixture)
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -71,22 +72,11 @@ class Up:
         """(exit code, stdout, stderr) once it has ended; one still running after ``timeout_s``
         fails the test with its threads' stacks (SIGUSR1) and is killed, so that its bench does
         not run on into the next tests (its nodes get SIGTERM when it dies)."""
-        try:
-            out, err = self.proc.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            out, err = kill_with_stacks(self.proc)
+        code, out, err = stop(self.proc, None, timeout_s)
+        if code == 'hung':
             raise AssertionError('gear-bench up still running %g s after its stop; killed; stderr (with '
                                  'its stacks):\n%s\nstdout:\n%s' % (timeout_s, err[-6000:], out[-2000:]))
-        return self.proc.returncode, out, err
-
-
-def kill_with_stacks(proc):
-    """SIGUSR1 (faulthandler: every thread's stack to stderr), then SIGKILL; (stdout, stderr)."""
-    proc.send_signal(signal.SIGUSR1)
-    time.sleep(1.0)
-    proc.kill()
-    out, err = proc.communicate(timeout=30)
-    return out or '', err or ''
+        return code, out, err
 
 
 def blocks_in_bag(bag, topics=tuple('/bench/' + t for t in MEASURED)):

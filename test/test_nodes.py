@@ -36,6 +36,7 @@ from gear_model.dynamics import CHANNELS
 from gear_model.geometry import GearGeometry
 from gear_model.model import GearPairModel
 from gear_model.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel, node_parameters
+from processes import stop
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BENCH_YAML = os.path.join(REPO, 'config', 'bench.yaml')
@@ -89,17 +90,7 @@ class Procs:
         """
         result = {}
         for name in reversed(list(self.procs)):
-            proc = self.procs[name]
-            if proc.poll() is None:
-                proc.send_signal(sig_for(name))
-            try:
-                code = proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.send_signal(os_signal.SIGUSR1)
-                time.sleep(1.0)
-                proc.kill()
-                proc.wait()
-                code = 'hung'
+            code, _, _ = stop(self.procs[name], sig_for(name), timeout_s)
             result[name] = (code, self.log(name))
         return result
 
