@@ -297,68 +297,95 @@ def read_bag(path, include_truth=False, topics=None, window_s=None):
         a truth topic asked for without ``include_truth``.
     """
     path = str(path)
+    reader, storage = _open(path)
+    warnings = []
+    try:
+        names = {c.topic: c.msgtype for c in reader.connections}
+        ns = _namespace(names)
+        wanted = _wanted_topics(names, ns, topics, include_truth, _truth_marked(path), warnings)
+        decoded, sensor_texts = _decode(reader, path, ns, wanted, window_s)
+    finally:
+        reader.close()
+    out = _assembled(decoded, wanted, warnings)
+    try:
+        sensors = chain.parse_sensor_parameters(sensor_texts)
+    except ParameterError as exc:
+        raise BagError('bag %s: %s' % (path, exc)) from None
+    _check_length(path, out.get(ns + '/daq/encoders'))
+    return BagData(path, ns, storage, out, warnings, sensors)
+
+
+def _open(path):
+    """(opened AnyReader, storage) of a bag directory, or a BagError saying what to do."""
     if not os.path.isdir(path):
         raise BagError('bag %r is not a directory: give the rosbag2 bag directory' % path)
     if not os.path.exists(os.path.join(path, 'metadata.yaml')):
         raise BagError('bag %s has no metadata.yaml (its recorder was killed?): run '
                        '`gear-bench bag-recover %s` first' % (path, path))
     storage = _storage(path)
-    truth_marked = _truth_marked(path)
-    wanted_rel = list(topics) if topics is not None else list(REQUIRED_TOPICS) + list(OPTIONAL_TOPICS)
-    warnings = []
-    typestore = get_typestore(Stores.ROS2_KILTED)
     try:
-        reader = AnyReader([Path(path)], default_typestore=typestore)
+        reader = AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_KILTED))
         reader.open()
     except Exception as exc:  # rosbags raises its own types for every kind of damage
         raise BagError('bag %s cannot be opened (%s: %s): if it is a rosbag2 bag whose storage file was '
                        'truncated or damaged, `gear-bench bag-recover --force %s` copies its readable '
                        'chunks into a new bag (the damaged file is kept)'
                        % (path, type(exc).__name__, exc, path)) from None
-    try:
-        names = {c.topic: c.msgtype for c in reader.connections}
-        ns = _namespace(names)
-        wanted = {}
-        for rel in wanted_rel:
-            topic = ns + '/' + rel
-            is_truth = rel.startswith('truth/') or topic in truth_marked
-            if is_truth and not include_truth:
-                raise BagError('%s is ground truth: an analysis reads measured topics only; pass '
-                               'include_truth=True (tests only)' % topic)
-            if topic not in names:
-                if rel in REQUIRED_TOPICS:
-                    raise BagError('measured topic %s is missing from the bag (it has %s): record it'
-                                   % (topic, ', '.join(sorted(names))))
-                if rel in OPTIONAL_TOPICS:
-                    warnings.append('%s not recorded; its figures are left out' % topic)
-                    continue
-                raise BagError('topic %s is not in the bag (it has %s)' % (topic, ', '.join(sorted(names))))
-            if names[topic] != BLOCK_TYPE:
-                raise BagError('%s has type %s, the contract says %s: re-record with the bench nodes'
-                               % (topic, names[topic], BLOCK_TYPE))
-            wanted[topic] = rel
-        if include_truth and topics is None:
-            wanted.update({t: t[len(ns) + 1:] for t in names if t.startswith(ns + '/truth/')
-                           and names[t] == BLOCK_TYPE})
-        decoded = {t: [] for t in wanted}
-        sensor_topic = ns + '/' + chain.SENSOR_PARAMETERS_TOPIC
-        sensor_texts = []
-        conns = [c for c in reader.connections if c.topic in wanted
-                 or (c.topic == sensor_topic and c.msgtype == 'std_msgs/msg/String')]
-        start_ns, stop_ns = _window_ns(path, reader, window_s)
-        for conn, msg in _messages(reader, conns, path, start_ns, stop_ns):
-            if conn.topic == sensor_topic:
-                sensor_texts.append(msg.data)
+    return reader, storage
+
+
+def _wanted_topics(names, ns, topics, include_truth, truth_marked, warnings):
+    """{topic: relative name} to read: the contract's (or ``topics``), each checked for presence and type."""
+    wanted_rel = list(topics) if topics is not None else list(REQUIRED_TOPICS) + list(OPTIONAL_TOPICS)
+    wanted = {}
+    for rel in wanted_rel:
+        topic = ns + '/' + rel
+        is_truth = rel.startswith('truth/') or topic in truth_marked
+        if is_truth and not include_truth:
+            raise BagError('%s is ground truth: an analysis reads measured topics only; pass '
+                           'include_truth=True (tests only)' % topic)
+        if topic not in names:
+            if rel in REQUIRED_TOPICS:
+                raise BagError('measured topic %s is missing from the bag (it has %s): record it'
+                               % (topic, ', '.join(sorted(names))))
+            if rel in OPTIONAL_TOPICS:
+                warnings.append('%s not recorded; its figures are left out' % topic)
                 continue
-            dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
-            try:
-                decoded[conn.topic].append(blocks.decode(dims, msg.data))
-            except blocks.BlockFormatError as exc:
-                raise BagError('%s: block %d does not follow the framing of gear_model/blocks.py: %s; if the '
-                               'bag is damaged, `gear-bench bag-recover --force %s` keeps the decodable blocks'
-                               % (conn.topic, len(decoded[conn.topic]), exc, path)) from None
-    finally:
-        reader.close()
+            raise BagError('topic %s is not in the bag (it has %s)' % (topic, ', '.join(sorted(names))))
+        if names[topic] != BLOCK_TYPE:
+            raise BagError('%s has type %s, the contract says %s: re-record with the bench nodes'
+                           % (topic, names[topic], BLOCK_TYPE))
+        wanted[topic] = rel
+    if include_truth and topics is None:
+        wanted.update({t: t[len(ns) + 1:] for t in names if t.startswith(ns + '/truth/')
+                       and names[t] == BLOCK_TYPE})
+    return wanted
+
+
+def _decode(reader, path, ns, wanted, window_s):
+    """({topic: [decoded blocks]}, [sensor-parameter texts]) of the wanted topics in the window."""
+    decoded = {t: [] for t in wanted}
+    sensor_topic = ns + '/' + chain.SENSOR_PARAMETERS_TOPIC
+    sensor_texts = []
+    conns = [c for c in reader.connections if c.topic in wanted
+             or (c.topic == sensor_topic and c.msgtype == 'std_msgs/msg/String')]
+    start_ns, stop_ns = _window_ns(path, reader, window_s)
+    for conn, msg in _messages(reader, conns, path, start_ns, stop_ns):
+        if conn.topic == sensor_topic:
+            sensor_texts.append(msg.data)
+            continue
+        dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
+        try:
+            decoded[conn.topic].append(blocks.decode(dims, msg.data))
+        except blocks.BlockFormatError as exc:
+            raise BagError('%s: block %d does not follow the framing of gear_model/blocks.py: %s; if the '
+                           'bag is damaged, `gear-bench bag-recover --force %s` keeps the decodable blocks'
+                           % (conn.topic, len(decoded[conn.topic]), exc, path)) from None
+    return decoded, sensor_texts
+
+
+def _assembled(decoded, wanted, warnings):
+    """{topic: TopicSamples}: each topic's blocks in one time base, its contract channels checked."""
     out = {}
     for topic, blist in decoded.items():
         if not blist:
@@ -368,18 +395,17 @@ def read_bag(path, include_truth=False, topics=None, window_s=None):
         for ch in REQUIRED_TOPICS.get(rel, ()) + OPTIONAL_TOPICS.get(rel, ()):
             ts.channel(ch)
         out[topic] = ts
-    try:
-        sensors = chain.parse_sensor_parameters(sensor_texts)
-    except ParameterError as exc:
-        raise BagError('bag %s: %s' % (path, exc)) from None
-    bag = BagData(path, ns, storage, out, warnings, sensors)
-    enc_topic = ns + '/daq/encoders'
-    if enc_topic in out:
-        wheel_turns = np.ptp(out[enc_topic].channel('wheel_angle')) / (2 * np.pi)
-        if wheel_turns < 1.0:
-            raise BagError('bag %s is too short: the wheel turned %.3f rev, an analysis needs at least one '
-                           'wheel revolution; record longer' % (path, wheel_turns))
-    return bag
+    return out
+
+
+def _check_length(path, encoders):
+    """BagError when the wheel turned less than one revolution (no analysis can run)."""
+    if encoders is None:
+        return
+    wheel_turns = np.ptp(encoders.channel('wheel_angle')) / (2 * np.pi)
+    if wheel_turns < 1.0:
+        raise BagError('bag %s is too short: the wheel turned %.3f rev, an analysis needs at least one '
+                       'wheel revolution; record longer' % (path, wheel_turns))
 
 
 def load_measurement(path, window_s=None, **segment_options):

@@ -113,12 +113,21 @@ def write_report(directory, history, measurement, doc, model):
     """
     import matplotlib
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
 
     os.makedirs(directory, exist_ok=True)
-    final = history[-1][1]
-    first = history[0][1]
     g = GearGeometry.from_parameters(model.params)
+    md = _report_head(doc)
+    for i, (c0, c) in enumerate(zip(history[0][1].conditions, history[-1][1].conditions)):
+        _report_condition(md, directory, 'c%d' % i, c0, c, history, g)
+    _report_history(md, directory, doc)
+    if doc['warnings']:
+        md += ['', '## Warnings', ''] + ['- ' + w for w in doc['warnings']]
+    with open(os.path.join(directory, 'report.md'), 'w', encoding='utf-8') as fh:
+        fh.write('\n'.join(md) + '\n')
+
+
+def _report_head(doc):
+    """The report's first lines: bag, model, chain and one table row per condition, then the words."""
     md = ['# gear-bench compare', '', 'Bag `%s`, model `%s`, effects: %s; measurement chain: %s.' % (
         doc['bag'], doc['model'], ', '.join(doc['effects']), doc['chain']), '',
         'DTE figures are angle-domain (per-shaft TSA, %d mesh harmonics, mean removed), the model replayed '
@@ -131,69 +140,77 @@ def write_report(directory, history, measurement, doc, model):
             c['pinion_speed_rpm'], c['input_torque_nm'], c['dte_rms_error_m'], c['dte_rms_measured_m'],
             c['floor_dte_residual_rms_m'], _cell(c['max_dte_measured_m'], '%.4e'), _cell(c['max_dte_model_m'], '%.4e'),
             _cell(c['max_dte_error_pct'], '%+.1f'), c['accel_rms_error_m_s2']))
-    md += ['', '## In words', ''] + ['- ' + w for w in doc['words']]
-    for i, (c0, c) in enumerate(zip(first.conditions, final.conditions)):
-        tag = 'c%d' % i
-        md += ['', '## %s' % c.segment.label, '', c.words, '',
-               '| order | kind | measured [m] | model [m] | residual [m] | share of residual energy |',
-               '|---|---|---|---|---|---|']
-        for o in sorted(c.orders, key=lambda o: -o['residual_energy_fraction'])[:8]:
-            md.append('| %s | %s | %.3e | %.3e | %.3e | %.1f %% |' % (
-                o['label'], o['kind'], o['measured_m'], o['model_m'], o['residual_m'],
-                100 * o['residual_energy_fraction']))
-        angle = {shaft: np.degrees(np.arange(c.measured_tsa['dte', shaft].size) * 2 * np.pi
-                                   / c.measured_tsa['dte', shaft].size) for shaft in ('pinion', 'wheel')}
-        fig, ax = plt.subplots(2, 1, figsize=(9, 6))
-        for a, shaft in zip(ax, ('pinion', 'wheel')):
-            a.plot(angle[shaft], c.measured_tsa['dte', shaft], 'k', label='measured')
-            if c0 is not c:
-                a.plot(angle[shaft], c0.model_tsa['dte', shaft], 'C1', lw=0.8, label=history[0][0])
-            a.plot(angle[shaft], c.model_tsa['dte', shaft], 'C0', lw=0.8, label=history[-1][0])
-            a.set_xlabel('%s angle [deg]' % shaft)
-            a.set_ylabel('DTE %s TSA [m]' % shaft)
-            a.legend(loc='upper right', fontsize=8)
-        fig.tight_layout()
-        _save(fig, directory, '%s_dte_overlay.png' % tag, md, 'DTE overlay (TSA per shaft, mean removed)')
+    return md + ['', '## In words', ''] + ['- ' + w for w in doc['words']]
 
-        fig, ax = plt.subplots(2, 1, figsize=(9, 6))
-        for a, signal, unit in ((ax[0], 'dte', 'm'), (ax[1], 'accel', 'm/s^2')):
-            rows = c.orders if signal == 'dte' else c.accel_orders
-            suffix = 'm' if signal == 'dte' else 'm_s2'
-            for key, style, label in (('measured_' + suffix, 'ko', 'measured'), ('model_' + suffix, 'C0.', 'model')):
-                x = [o['order'] / (g.z1 if o['shaft'] == 'pinion' else g.z2) for o in rows]
-                a.semilogy(x, [o[key] + 1e-15 for o in rows], style, ms=3, label=label)
-            a.set_xlabel('mesh order [-] (mesh harmonics, shaft orders and sidebands)')
-            a.set_ylabel('%s amplitude [%s]' % ('DTE' if signal == 'dte' else 'accel LOA', unit))
-            a.legend(fontsize=8)
-        fig.tight_layout()
-        _save(fig, directory, '%s_spectra.png' % tag, md, 'Order spectra on a mesh-order axis')
 
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        bottom = 1e-3 * max(o['residual_m'] for o in c.orders) + 1e-15
-        for o in c.orders:
-            x = o['order'] / (g.z1 if o['shaft'] == 'pinion' else g.z2)
-            ax.vlines(x, bottom, max(o['residual_m'], bottom), color='C0' if o['shaft'] == 'pinion' else 'C3')
-        for o in sorted(c.orders, key=lambda o: -o['residual_m'])[:6]:
-            x = o['order'] / (g.z1 if o['shaft'] == 'pinion' else g.z2)
-            ax.annotate(o['label'], (x, o['residual_m']), fontsize=8, rotation=30)
-        ax.axhline(c.metrics['floor_dte_residual_rms_m'], color='0.5', ls='--', lw=0.8,
-                   label='residual floor (RMS over all orders)')
-        ax.set_yscale('log')
-        ax.legend(fontsize=8)
-        ax.set_xlabel('mesh order [-] (blue: pinion orders, red: wheel orders)')
-        ax.set_ylabel('residual amplitude [m]')
-        fig.tight_layout()
-        _save(fig, directory, '%s_residual_spectrum.png' % tag, md, 'Residual spectrum, orders labelled')
+def _report_condition(md, directory, tag, c0, c, history, g):
+    """One condition's section: its words, its strongest residual orders and its four plots."""
+    import matplotlib.pyplot as plt
+    md += ['', '## %s' % c.segment.label, '', c.words, '',
+           '| order | kind | measured [m] | model [m] | residual [m] | share of residual energy |',
+           '|---|---|---|---|---|---|']
+    for o in sorted(c.orders, key=lambda o: -o['residual_energy_fraction'])[:8]:
+        md.append('| %s | %s | %.3e | %.3e | %.3e | %.1f %% |' % (
+            o['label'], o['kind'], o['measured_m'], o['model_m'], o['residual_m'],
+            100 * o['residual_energy_fraction']))
+    angle = {shaft: np.degrees(np.arange(c.measured_tsa['dte', shaft].size) * 2 * np.pi
+                               / c.measured_tsa['dte', shaft].size) for shaft in ('pinion', 'wheel')}
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6))
+    for a, shaft in zip(ax, ('pinion', 'wheel')):
+        a.plot(angle[shaft], c.measured_tsa['dte', shaft], 'k', label='measured')
+        if c0 is not c:
+            a.plot(angle[shaft], c0.model_tsa['dte', shaft], 'C1', lw=0.8, label=history[0][0])
+        a.plot(angle[shaft], c.model_tsa['dte', shaft], 'C0', lw=0.8, label=history[-1][0])
+        a.set_xlabel('%s angle [deg]' % shaft)
+        a.set_ylabel('DTE %s TSA [m]' % shaft)
+        a.legend(loc='upper right', fontsize=8)
+    fig.tight_layout()
+    _save(fig, directory, '%s_dte_overlay.png' % tag, md, 'DTE overlay (TSA per shaft, mean removed)')
 
-        fig, ax = plt.subplots(2, 1, figsize=(9, 6))
-        for a, shaft, z in ((ax[0], 'pinion', g.z1), (ax[1], 'wheel', g.z2)):
-            a.plot(angle[shaft], c.measured_tsa['dte', shaft] - c.model_tsa['dte', shaft], 'C3')
-            for j in range(z):
-                a.axvline(360.0 * j / z, color='0.85', lw=0.5)
-            a.set_xlabel('%s angle [deg] (grey: tooth j enters contact)' % shaft)
-            a.set_ylabel('residual [m]')
-        fig.tight_layout()
-        _save(fig, directory, '%s_residual_angle.png' % tag, md, 'Residual vs pinion and wheel angle')
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6))
+    for a, signal, unit in ((ax[0], 'dte', 'm'), (ax[1], 'accel', 'm/s^2')):
+        rows = c.orders if signal == 'dte' else c.accel_orders
+        suffix = 'm' if signal == 'dte' else 'm_s2'
+        for key, style, label in (('measured_' + suffix, 'ko', 'measured'), ('model_' + suffix, 'C0.', 'model')):
+            x = [o['order'] / (g.z1 if o['shaft'] == 'pinion' else g.z2) for o in rows]
+            a.semilogy(x, [o[key] + 1e-15 for o in rows], style, ms=3, label=label)
+        a.set_xlabel('mesh order [-] (mesh harmonics, shaft orders and sidebands)')
+        a.set_ylabel('%s amplitude [%s]' % ('DTE' if signal == 'dte' else 'accel LOA', unit))
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, directory, '%s_spectra.png' % tag, md, 'Order spectra on a mesh-order axis')
+
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    bottom = 1e-3 * max(o['residual_m'] for o in c.orders) + 1e-15
+    for o in c.orders:
+        x = o['order'] / (g.z1 if o['shaft'] == 'pinion' else g.z2)
+        ax.vlines(x, bottom, max(o['residual_m'], bottom), color='C0' if o['shaft'] == 'pinion' else 'C3')
+    for o in sorted(c.orders, key=lambda o: -o['residual_m'])[:6]:
+        x = o['order'] / (g.z1 if o['shaft'] == 'pinion' else g.z2)
+        ax.annotate(o['label'], (x, o['residual_m']), fontsize=8, rotation=30)
+    ax.axhline(c.metrics['floor_dte_residual_rms_m'], color='0.5', ls='--', lw=0.8,
+               label='residual floor (RMS over all orders)')
+    ax.set_yscale('log')
+    ax.legend(fontsize=8)
+    ax.set_xlabel('mesh order [-] (blue: pinion orders, red: wheel orders)')
+    ax.set_ylabel('residual amplitude [m]')
+    fig.tight_layout()
+    _save(fig, directory, '%s_residual_spectrum.png' % tag, md, 'Residual spectrum, orders labelled')
+
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6))
+    for a, shaft, z in ((ax[0], 'pinion', g.z1), (ax[1], 'wheel', g.z2)):
+        a.plot(angle[shaft], c.measured_tsa['dte', shaft] - c.model_tsa['dte', shaft], 'C3')
+        for j in range(z):
+            a.axvline(360.0 * j / z, color='0.85', lw=0.5)
+        a.set_xlabel('%s angle [deg] (grey: tooth j enters contact)' % shaft)
+        a.set_ylabel('residual [m]')
+    fig.tight_layout()
+    _save(fig, directory, '%s_residual_angle.png' % tag, md, 'Residual vs pinion and wheel angle')
+
+
+def _report_history(md, directory, doc):
+    """The history table (error vs effects added) and its plot."""
+    import matplotlib.pyplot as plt
     md += ['', '## History: error vs effects added', '',
            '| step | effects | DTE RMS error [m] | max-DTE error [%] | accel RMS error [m/s^2] |',
            '|---|---|---|---|---|']
@@ -209,10 +226,6 @@ def write_report(directory, history, measurement, doc, model):
     ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, directory, 'history.png', md, 'Error history')
-    if doc['warnings']:
-        md += ['', '## Warnings', ''] + ['- ' + w for w in doc['warnings']]
-    with open(os.path.join(directory, 'report.md'), 'w', encoding='utf-8') as fh:
-        fh.write('\n'.join(md) + '\n')
 
 
 def _save(fig, directory, name, md, title):
