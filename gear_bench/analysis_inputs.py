@@ -3,7 +3,7 @@
 The chain is the model file's ``sensors`` (a calibration writes the fitted
 values there), else what the bench recorded in the bag
 (``daq/sensor_parameters``), else the documented defaults with a warning
-(:func:`gear_model.chain.resolve_chain`). Every failure is one line naming
+(:func:`gear_model.bench.chain.resolve_chain`). Every failure is one line naming
 the file or field and the fix (:class:`InputError`).
 """
 import os
@@ -12,10 +12,10 @@ import yaml
 
 from gear_bench.bag_reader import BagError, load_measurement
 from gear_model import effects
-from gear_model.chain import resolve_chain
-from gear_model.compare import default_model_path
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError
+from gear_model.bench.chain import MeasurementChain, read_model_sensors, resolve_chain
+from gear_model.analysis.compare import default_model_path
+from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['InputError', 'load_effects', 'load_model', 'load_inputs', 'check_output', 'add_window_argument',
            'add_effects_dir_argument', 'parse_window']
@@ -86,6 +86,10 @@ def load_inputs(bag_path, model_path=None, window=None, effects_dirs=()):
     The chain's source and any fallback are appended to ``measurement.warnings``.
     """
     model, path = load_model(model_path, effects_dirs)
+    try:
+        MeasurementChain.from_mapping(read_model_sensors(model.sensors), field='sensors')
+    except ParameterError as exc:
+        raise InputError('%s: %s' % (path, exc)) from None
     try:
         measurement = load_measurement(bag_path, window_s=parse_window(window))
     except (BagError, ParameterError) as exc:

@@ -1,7 +1,7 @@
 """Read a gear_bench bag (rosbag2, sqlite3 or mcap) into per-topic sample arrays.
 
 Every sample's time comes from its block's labels (``t0_ns + k / fs_hz``,
-see :mod:`gear_model.blocks`), never from the bag's receive time. The topic
+see :mod:`gear_model.bench.blocks`), never from the bag's receive time. The topic
 contract is docs/design.md; any producer that follows it can be read (the
 bench's recorder, ``ros2 bag record``, :mod:`gear_bench.synth_bag`).
 
@@ -30,10 +30,11 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from gear_bench import recording
-from gear_model import blocks, chain
-from gear_model.actuators import DRIVE_BLOCK_CHANNELS
-from gear_model.measurement import Measurement
-from gear_model.parameters import ParameterError
+from gear_model.bench import blocks
+from gear_model.bench import chain
+from gear_model.bench.actuators import DRIVE_BLOCK_CHANNELS
+from gear_model.analysis.measurement import Measurement
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['BagError', 'TopicSamples', 'BagData', 'read_bag', 'load_measurement', 'available_memory_bytes',
            'BLOCK_TYPE', 'REQUIRED_TOPICS', 'OPTIONAL_TOPICS']
@@ -378,7 +379,7 @@ def _decode(reader, path, ns, wanted, window_s):
         try:
             decoded[conn.topic].append(blocks.decode(dims, msg.data))
         except blocks.BlockFormatError as exc:
-            raise BagError('%s: block %d does not follow the framing of gear_model/blocks.py: %s; if the '
+            raise BagError('%s: block %d does not follow the framing of gear_model/bench/blocks.py: %s; if the '
                            'bag is damaged, `gear-bench bag-recover --force %s` keeps the decodable blocks'
                            % (conn.topic, len(decoded[conn.topic]), exc, path)) from None
     return decoded, sensor_texts
@@ -410,9 +411,9 @@ def _check_length(path, encoders):
 
 def load_measurement(path, window_s=None, **segment_options):
     """Read a bag (or its ``window_s``, see :func:`read_bag`) and build
-    :class:`gear_model.measurement.Measurement` (segments found).
+    :class:`gear_model.analysis.measurement.Measurement` (segments found).
 
-    ``segment_options`` go to :func:`gear_model.measurement.find_segments`.
+    ``segment_options`` go to :func:`gear_model.analysis.measurement.find_segments`.
     """
     bag = read_bag(path, window_s=window_s)
     return Measurement.from_bag(bag, **segment_options)

@@ -93,9 +93,9 @@ def analyse_bag(bag, model_path, effects_dirs=()):
     or input the analysis refuses is ``status: failed`` with the one-line reason.
     """
     from gear_bench.analysis_inputs import InputError, load_inputs
-    from gear_model.compare import compare
-    from gear_model.diagnosis import diagnose
-    from gear_model.parameters import ParameterError
+    from gear_model.analysis.compare import compare
+    from gear_model.analysis.diagnosis import diagnose
+    from gear_model.physics.parameters import ParameterError
     started = time.monotonic()
     try:
         measurement, model, chain, _ = load_inputs(bag, model_path, None, effects_dirs)

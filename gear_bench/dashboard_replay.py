@@ -16,7 +16,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from gear_bench.dashboard_state import BLOCK_TOPICS, SPECTRUM_TOPICS, STATUS_TOPICS, feed
-from gear_model.blocks import parse_sample_label
+from gear_model.bench.blocks import parse_sample_label
 
 __all__ = ['BagReplay', 'ReplayError', 'PRELOAD_S']
 

@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from gear_model import blocks
+from gear_model.bench import blocks
 
 __all__ = ['DashboardState', 'parse_spectrum_label', 'status_fields', 'spectrum_unit', 'feed', 'BLOCK_TOPICS',
            'SPECTRUM_TOPICS', 'STATUS_TOPICS', 'TRACE_POINTS', 'LEVELS']

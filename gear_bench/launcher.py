@@ -35,10 +35,11 @@ from gear_bench import recording
 from gear_bench.nodes.analyzer import PLOT_METRICS
 from gear_bench.nodes import SUITE     # the bench nodes in start order (gear_pair last: it gates its start)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
-from gear_model import blocks, effects
-from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ServoDrive,
-                                  ServoDriveParameters, load_scenario)
-from gear_model.parameters import ParameterError
+from gear_model import effects
+from gear_model.bench import blocks
+from gear_model.bench.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ServoDrive,
+                                        ServoDriveParameters, load_scenario)
+from gear_model.physics.parameters import ParameterError
 
 #: nodes that take the scenario file as a program (docs/nodes.md "Setpoint sources")
 PROGRAM_NODES = ('gear_pair', 'servo_drive', 'brake')

@@ -52,7 +52,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from gear_bench.nodes import BENCH_NODES
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
+from gear_model.bench.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
 
 __all__ = ['BenchNode', 'ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node', 'ignore_stop_signals',
            'resolve_config_path', 'time_msg', 'diagnostic_array', 'OK', 'WARN', 'ERROR',
@@ -522,7 +522,7 @@ def build_physics(node, factory, *args, **kwargs):
     For the physics objects a node builds from its parameters (their own
     validation names the same fields as the node parameters).
     """
-    from gear_model.parameters import ParameterError
+    from gear_model.physics.parameters import ParameterError
     try:
         return factory(*args, **kwargs)
     except ParameterError as exc:
@@ -530,8 +530,8 @@ def build_physics(node, factory, *args, **kwargs):
 
 
 def load_program(node, scenario):
-    """:class:`gear_model.actuators.ProgramCursor` of the node's ``scenario`` parameter, or None if empty."""
-    from gear_model.actuators import ProgramCursor, load_scenario
+    """:class:`gear_model.bench.actuators.ProgramCursor` of the node's ``scenario`` parameter, or None if empty."""
+    from gear_model.bench.actuators import ProgramCursor, load_scenario
     if not scenario:
         return None
     path = resolve_config_path(node.get_name(), 'scenario', scenario)
@@ -541,7 +541,7 @@ def load_program(node, scenario):
 class SensorNode(BenchNode):
     """Base of the DAQ sensor nodes: plant block in, measured block (same t0_ns, seq) out.
 
-    Subclasses give ``model_factory(sample_rate_hz)`` (a gear_model.sensors
+    Subclasses give ``model_factory(sample_rate_hz)`` (a gear_model.bench.sensors
     model), the output topic and ``publish_typed(block, window)`` for the
     50 Hz typed topic, called once per ``TYPED_PERIOD_S`` of bench time (every
     second 10 ms block) with ``window``, the measured samples of that window
@@ -570,7 +570,7 @@ class SensorNode(BenchNode):
         self._window = []
         self._block_pub = self.create_publisher(Float64MultiArray, output_topic, BLOCK_QOS)
         self.create_subscription(Float64MultiArray, 'truth/plant', self._on_plant, BLOCK_QOS)
-        # the sensor's parameters, latched, so that a recorder puts them in the bag (gear_model.chain)
+        # the sensor's parameters, latched, so that a recorder puts them in the bag (gear_model.bench.chain)
         self._parameters_pub = self.create_publisher(String, SENSOR_PARAMETERS_TOPIC, LATCHED_QOS)
         self._parameters_pub.publish(String(data=sensor_parameters_json(node_name, vars(self.params))))
 

@@ -1,6 +1,6 @@
 """ROS message helpers shared by the nodes: sample blocks <-> Float64MultiArray, QoS.
 
-The framing itself (labels, timing) lives in :mod:`gear_model.blocks`.
+The framing itself (labels, timing) lives in :mod:`gear_model.bench.blocks`.
 """
 import array
 
@@ -8,7 +8,7 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from gear_model import blocks
+from gear_model.bench import blocks
 
 #: 50 kHz sample blocks: reliable so that a recorder loses nothing; a deep
 #: keep-last history (10 s of blocks) lets the slowest subscriber (the analyzer)
@@ -41,6 +41,6 @@ def block_to_msg(t0_ns, fs_hz, seq, channels, data):
 
 
 def msg_to_block(msg):
-    """Decode a block message into :class:`gear_model.blocks.Block`."""
+    """Decode a block message into :class:`gear_model.bench.blocks.Block`."""
     dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
     return blocks.decode(dims, np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else [])

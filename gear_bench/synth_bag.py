@@ -1,10 +1,10 @@
 """Offline bench: synthesize a measured bag from a plant model, without ROS.
 
 The same chain as the bench nodes (docs/nodes.md), in one process and in
-lockstep: the plant (:class:`gear_model.dynamics.PlantStepper`, a model that
+lockstep: the plant (:class:`gear_model.physics.dynamics.PlantStepper`, a model that
 may hold hidden effects) is integrated block by block with the servo drive's
-and the brake's commands from :mod:`gear_model.actuators`, and measured by the
-sensor models of :mod:`gear_model.sensors` (the classes the sensor nodes
+and the brake's commands from :mod:`gear_model.bench.actuators`, and measured by the
+sensor models of :mod:`gear_model.bench.sensors` (the classes the sensor nodes
 call, so the numbers are the bench's). The result is written with
 ``rosbags`` in the contract's topics and block framing, sqlite3 or mcap.
 
@@ -21,14 +21,16 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from gear_model import blocks, chain
-from gear_model.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, RPM_TO_RAD_S,
-                                  BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
-                                  ServoDriveParameters, speed_reference_rad_s)
-from gear_model.bench_plant import BenchPlant
-from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
-from gear_model.parameters import ParameterError, default_config_path
-from gear_model.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel, node_parameters
+from gear_model.bench import blocks
+from gear_model.bench import chain
+from gear_model.bench.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, RPM_TO_RAD_S,
+                                        BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
+                                        ServoDriveParameters, speed_reference_rad_s)
+from gear_model.bench.bench_plant import BenchPlant
+from gear_model.physics.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
+from gear_model.physics.parameters import ParameterError, default_config_path
+from gear_model.bench.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel
+from gear_model.physics.parameters import node_parameters
 
 __all__ = ['write_block_bag', 'synthesize_bag', 'sensor_parameter_messages', 'BLOCK_SAMPLES']
 
@@ -98,7 +100,7 @@ def _node_mapping(sensor_config, node, overrides):
 
 
 def sensor_parameter_messages(typestore, stamp_ns, mappings):
-    """``(topic, msgtype, stamp, msg)`` of :data:`gear_model.chain.SENSOR_PARAMETERS_TOPIC`, one per node."""
+    """``(topic, msgtype, stamp, msg)`` of :data:`gear_model.bench.chain.SENSOR_PARAMETERS_TOPIC`, one per node."""
     string = typestore.types['std_msgs/msg/String']
     return [('/bench/' + chain.SENSOR_PARAMETERS_TOPIC, 'std_msgs/msg/String', stamp_ns,
              string(data=chain.sensor_parameters_json(node, mapping)))
@@ -112,7 +114,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     """Run the bench offline (lockstep, docs/nodes.md) and write its measured topics to a bag.
 
     ``start='rest'`` (the bench): the plant
-    (:class:`gear_model.bench_plant.BenchPlant`) starts at rest, flanks
+    (:class:`gear_model.bench.bench_plant.BenchPlant`) starts at rest, flanks
     touching, and rebuilds its stiffness for the running operating point; the
     servo drive and the brake run ``operating_points`` as their program
     (setpoint at each step's start, the brake at ``input_torque * z2/z1``),
@@ -122,7 +124,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     ``k + PLC_IO_DELAY_SCANS`` (stamped with that block's ``t0_ns``) and
     applied by the plant during that block; blocks
     ``0 .. PLC_IO_DELAY_SCANS - 1`` run with the drive off and zero brake
-    torque (:data:`gear_model.actuators.PLC_IO_DELAY_SCANS`).
+    torque (:data:`gear_model.bench.actuators.PLC_IO_DELAY_SCANS`).
 
     ``start='rolling'`` (a recording started on a running bench, by a
     recorder that takes the DAQ only): the plant is in steady rolling at the
@@ -163,7 +165,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
         sensor nodes publish them (False: a recording without them).
     drive_loop : str
         Where the drive's loop closes with a compliant input shaft
-        (:data:`gear_model.dynamics.DRIVE_LOOPS`).
+        (:data:`gear_model.physics.dynamics.DRIVE_LOOPS`).
 
     Returns
     -------

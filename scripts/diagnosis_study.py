@@ -27,11 +27,11 @@ import numpy as np
 
 from gear_bench.bag_reader import load_measurement
 from gear_bench.other_bench import FORMS, REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
-from gear_model.calibration import calibrate
-from gear_model.chain import MeasurementChain
-from gear_model.compare import default_model_path
-from gear_model.diagnosis import diagnose
-from gear_model.model import GearPairModel
+from gear_model.analysis.calibration import calibrate
+from gear_model.bench.chain import MeasurementChain
+from gear_model.analysis.compare import default_model_path
+from gear_model.analysis.diagnosis import diagnose
+from gear_model.physics.model import GearPairModel
 
 
 def parameter_errors(truth, fitted, sd):

@@ -1,4 +1,4 @@
-"""gear_model.actuators: PLC + servo drive (speed mode) on the bench plant, interlocks, powder brake, scenarios."""
+"""gear_model.bench.actuators: PLC + servo drive (speed mode) on the bench plant, interlocks, powder brake, scenarios."""
 import collections
 import math
 import os
@@ -6,12 +6,12 @@ import os
 import numpy as np
 import pytest
 
-from gear_model.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ProgramCursor,
-                                  RPM_TO_RAD_S, ServoDrive, ServoDriveParameters, load_scenario,
-                                  speed_reference_rad_s)
-from gear_model.bench_plant import BenchPlant
-from gear_model.dynamics import CHANNELS
-from gear_model.parameters import ParameterError
+from gear_model.bench.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ProgramCursor,
+                                        RPM_TO_RAD_S, ServoDrive, ServoDriveParameters, load_scenario,
+                                        speed_reference_rad_s)
+from gear_model.bench.bench_plant import BenchPlant
+from gear_model.physics.dynamics import CHANNELS
+from gear_model.physics.parameters import ParameterError
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DT = 0.01
@@ -21,7 +21,7 @@ N = 500            # samples per scan (10 ms at 50 kHz, one plant block)
 def run_bench(drive, brake, n_scans, scenario='paper', events=(), feed_until_s=math.inf, extra_delay_scans=0):
     """PLC + drive (speed mode) + brake on the bench plant, as the nodes and synth_bag run them.
 
-    The plant is :class:`gear_model.bench_plant.BenchPlant` of
+    The plant is :class:`gear_model.bench.bench_plant.BenchPlant` of
     ``config/scenarios/<scenario>.yaml`` (its speed loop is the drive's); the
     commands computed from block ``k`` apply during block
     ``k + PLC_IO_DELAY_SCANS + extra_delay_scans`` (``extra_delay_scans`` > 0:

@@ -1,9 +1,10 @@
-"""gear_model.analysis: DTE from encoders, spectra, TSA, order split, floor, streaming."""
+"""gear_model.analysis.signals: DTE from encoders, spectra, TSA, order split, floor, streaming."""
 import numpy as np
 import pytest
 
-from gear_model import analysis as an
-from gear_model.parameters import ParameterError
+from gear_model.analysis import signals as an
+from gear_model.analysis.streaming import StreamingAnalyzer
+from gear_model.physics.parameters import ParameterError
 
 Z1, Z2 = 21, 37
 RB1, RB2 = 0.0315 * np.cos(np.radians(20)), 0.0555 * np.cos(np.radians(20))
@@ -144,7 +145,7 @@ def test_streaming_analyzer_on_known_blocks():
     dte_true = lambda th1, th2: 3e-5 + 4e-6 * np.cos(Z1 * th1)   # noqa: E731
     t, th1, th2, dte = bench_angles(dte_true, duration_s=1.5)
     accel = 2.0 * np.sin(Z1 * th1)
-    sa = an.StreamingAnalyzer(RB1, RB2, Z1, Z2, FS, window_s=1.0)
+    sa = StreamingAnalyzer(RB1, RB2, Z1, Z2, FS, window_s=1.0)
     q1, q2 = quantize(th1), quantize(th2)
     for i in range(0, t.size, 500):
         t0 = 10**9 + i * 20_000
@@ -178,7 +179,7 @@ def test_streaming_residual_names_what_the_prediction_lacks():
     p1 = th1 - 3.7 * 2 * np.pi / Z1
     p_dte = 3e-5 + 4e-6 * np.cos(Z1 * p1)
     p2 = (RB1 * p1 - p_dte) / RB2
-    sa = an.StreamingAnalyzer(RB1, RB2, Z1, Z2, FS, window_s=2.0)
+    sa = StreamingAnalyzer(RB1, RB2, Z1, Z2, FS, window_s=2.0)
     q1, q2 = quantize(th1), quantize(th2)
     for i in range(0, t.size, 500):
         sa.push_encoders(i * 20_000, q1[i:i + 500], q2[i:i + 500])

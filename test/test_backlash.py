@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.backlash import (actual_backlash_m, dead_zone, thermal_backlash_change_m,
-                                 thermal_backlash_increment_paper_m)
-from gear_model.geometry import GearGeometry
-from gear_model.parameters import ParameterError, load_parameters
+from gear_model.physics.backlash import (actual_backlash_m, dead_zone, thermal_backlash_change_m,
+                                         thermal_backlash_increment_paper_m)
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.parameters import ParameterError, load_parameters
 
 
 @pytest.fixture(scope='module')

@@ -11,7 +11,7 @@ from gear_bench import bag_reader
 from gear_bench.bag_reader import BagError, read_bag
 from gear_bench.commands import bag_recover
 from gear_bench.synth_bag import write_block_bag
-from gear_model.measurement import Measurement
+from gear_model.analysis.measurement import Measurement
 from test_bag_reader import N, streams
 
 N_BLOCKS = 200          # 2 s of 50 kHz blocks on five topics: ~9 MB, several 1 MiB mcap chunks

@@ -1,15 +1,15 @@
-"""gear_model.chain: the measurement chain an analysis compares through, and where it comes from."""
+"""gear_model.bench.chain: the measurement chain an analysis compares through, and where it comes from."""
 import numpy as np
 import pytest
 
 from gear_bench.analysis_inputs import InputError, load_inputs
 from gear_bench.bag_reader import read_bag
 from gear_bench.synth_bag import synthesize_bag
-from gear_model.chain import MeasurementChain, resolve_chain
-from gear_model.compare import default_model_path
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError
-from gear_model.sensors import AccelerometerModel
+from gear_model.bench.chain import MeasurementChain, resolve_chain
+from gear_model.analysis.compare import default_model_path
+from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError
+from gear_model.bench.sensors import AccelerometerModel
 
 
 @pytest.fixture(scope='module')

@@ -1,4 +1,4 @@
-"""gear_model.compare on bags synthesized by the offline bench (gear_bench.synth_bag)."""
+"""gear_model.analysis.compare on bags synthesized by the offline bench (gear_bench.synth_bag)."""
 import json
 import re
 import subprocess
@@ -9,11 +9,11 @@ import pytest
 
 from gear_bench.bag_reader import load_measurement
 from gear_bench.synth_bag import synthesize_bag
-from gear_model.chain import MeasurementChain
-from gear_model.compare import compare as compare_with_chain, compare_history, default_model_path
-from gear_model.measurement import find_segments
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError
+from gear_model.bench.chain import MeasurementChain
+from gear_model.analysis.compare import compare as compare_with_chain, compare_history, default_model_path
+from gear_model.analysis.measurement import find_segments
+from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError
 
 
 def compare(measurement, model, **kwargs):

@@ -26,11 +26,11 @@ import pytest
 
 from gear_bench.bag_reader import load_measurement
 from gear_bench.other_bench import REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
-from gear_model.calibration import calibrate
-from gear_model.chain import MeasurementChain
-from gear_model.compare import compare, default_model_path
-from gear_model.diagnosis import diagnose
-from gear_model.model import GearPairModel
+from gear_model.analysis.calibration import calibrate
+from gear_model.bench.chain import MeasurementChain
+from gear_model.analysis.compare import compare, default_model_path
+from gear_model.analysis.diagnosis import diagnose
+from gear_model.physics.model import GearPairModel
 
 BASELINE = GearPairModel.from_yaml(default_model_path())
 DEFAULT_CHAIN = MeasurementChain.from_mapping({})
@@ -245,11 +245,11 @@ import numpy as np
 from gear_bench.bag_reader import load_measurement
 from gear_bench.other_bench import draw_bench, record
 from gear_model import effects
-from gear_model.calibration import calibrate
-from gear_model.chain import MeasurementChain
-from gear_model.compare import default_model_path
-from gear_model.diagnosis import diagnose
-from gear_model.model import GearPairModel
+from gear_model.analysis.calibration import calibrate
+from gear_model.bench.chain import MeasurementChain
+from gear_model.analysis.compare import default_model_path
+from gear_model.analysis.diagnosis import diagnose
+from gear_model.physics.model import GearPairModel
 effects.load_file(sys.argv[1])
 out, base = sys.argv[2], GearPairModel.from_yaml(default_model_path())
 draw = draw_bench(base, 43)

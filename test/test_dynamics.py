@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.dynamics import CHANNELS, PlantStepper, simulate, substeps_for
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError
-from gear_model.reference import reference_simulate
+from gear_model.physics.dynamics import CHANNELS, PlantStepper, simulate, substeps_for
+from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError
+from gear_model.physics.reference import reference_simulate
 
 PAPER = 'config/models/paper.yaml'
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from gear_model import effects
-from gear_model.dynamics import simulate
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError
+from gear_model.physics.dynamics import simulate
+from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError
 
 PAPER = 'config/models/paper.yaml'
 FS = 50_000
@@ -200,7 +200,7 @@ def test_sliding_friction_reverses_at_the_pitch_point_and_costs_power(paper, bas
         assert abs(a - b) > 0.05 * b
     assert amplitude(res['dte[m]'], F1) < 1e-8
     # reversal at the pitch point: the pinion-side friction torque changes sign there
-    from gear_model.reference import ReferenceRHS
+    from gear_model.physics.reference import ReferenceRHS
     spec = res.spec
     rhs = ReferenceRHS(spec, 5.0, 5.0 * 37 / 21, None, 0.0)
     g = spec.geometry
@@ -243,7 +243,7 @@ def test_input_shaft_compliance_adds_a_resonance(paper):
     eff = effects.get('input_shaft_compliance')(shaft_stiffness_n_m_per_rad=2000.0,
                                                  motor_inertia_kg_m2=3e-3, damping_ratio=0.02)
     model = paper.with_effect('input_shaft_compliance', **eff.params)
-    from gear_model.dynamics import PlantStepper
+    from gear_model.physics.dynamics import PlantStepper
     st = PlantStepper(model, FS, 5.0, RPM)
     st.advance(500, 5.0, 5.0 * 37 / 21)
     ring = st.advance(10_000, 6.0, 5.0 * 37 / 21)      # drive torque step, no speed loop

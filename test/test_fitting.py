@@ -1,10 +1,10 @@
-"""gear_model.fitting: sweep + bounded least squares with priors, on toy problems with a known answer."""
+"""gear_model.analysis.fitting: sweep + bounded least squares with priors, on toy problems with a known answer."""
 import math
 
 import numpy as np
 import pytest
 
-from gear_model.fitting import CachedResidual, FreeParameter, choose_forms, fit, refine, sweep
+from gear_model.analysis.fitting import CachedResidual, FreeParameter, choose_forms, fit, refine, sweep
 
 
 def _toy_signal(values, angle):

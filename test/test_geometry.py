@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.geometry import (GearGeometry, half_tooth_angle_rad, mesh_frequency_hz,
-                                 shaft_frequencies_hz)
-from gear_model.parameters import ParameterError, load_parameters
+from gear_model.physics.geometry import (GearGeometry, half_tooth_angle_rad, mesh_frequency_hz,
+                                         shaft_frequencies_hz)
+from gear_model.physics.parameters import ParameterError, load_parameters
 
 PAPER_CONTACT_RATIO = 1.6535
 

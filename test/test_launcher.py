@@ -9,7 +9,7 @@ import pytest
 
 from gear_bench import launcher
 from gear_bench.launcher import Bench, BenchError
-from gear_model.actuators import PLC_IO_DELAY_SCANS
+from gear_model.bench.actuators import PLC_IO_DELAY_SCANS
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MEASURED_BLOCKS = ('/bench/daq/encoders', '/bench/daq/torque', '/bench/daq/accel', '/bench/drive/block',

@@ -3,9 +3,9 @@ import math
 
 import pytest
 
-from gear_model.materials import (operating_temperature, pitch_line_speed_m_s,
-                                  root_temperature_c, transmitted_power_w)
-from gear_model.parameters import ParameterError, load_parameters
+from gear_model.physics.materials import (operating_temperature, pitch_line_speed_m_s,
+                                          root_temperature_c, transmitted_power_w)
+from gear_model.physics.parameters import ParameterError, load_parameters
 
 
 @pytest.fixture(scope='module')

@@ -30,12 +30,13 @@ from std_msgs.msg import Float64, Float64MultiArray
 from gear_bench.node_common import (EXIT_PARAMETER_ERROR, TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode,
                                     SideNode)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
-from gear_model.bench_plant import BenchPlant
-from gear_model.dynamics import CHANNELS
-from gear_model.geometry import GearGeometry
-from gear_model.model import GearPairModel
-from gear_model.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel, node_parameters
+from gear_model.bench.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
+from gear_model.bench.bench_plant import BenchPlant
+from gear_model.physics.dynamics import CHANNELS
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.model import GearPairModel
+from gear_model.bench.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel
+from gear_model.physics.parameters import node_parameters
 from processes import stop
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -390,7 +391,7 @@ def test_bench_plant_keeps_its_stiffness_when_the_model_refuses_an_operating_poi
 
 
 def test_sensor_nodes_equal_the_offline_sensor_models(run):
-    """What gear_model.sensors computes from the same plant samples is what the nodes published."""
+    """What gear_model.bench.sensors computes from the same plant samples is what the nodes published."""
     models = {'daq/encoders': EncoderModel.from_mapping(node_parameters(BENCH_YAML, 'encoders')),
               'daq/torque': TorqueMeterModel.from_mapping(node_parameters(BENCH_YAML, 'torque_meters')),
               'daq/accel': AccelerometerModel.from_mapping(node_parameters(BENCH_YAML, 'accelerometer'))}

@@ -4,12 +4,12 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.geometry import GearGeometry
-from gear_model.mesh import build_mesh_stiffness
-from gear_model.offline_meshing import (contact_extensions_m, koffi_delta_s_fraction,
-                                        max_input_torque_nm,
-                                        premature_contact_wheel_angle_rad, ramp_profile)
-from gear_model.parameters import ParameterError, load_parameters
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.mesh import build_mesh_stiffness
+from gear_model.physics.offline_meshing import (contact_extensions_m, koffi_delta_s_fraction,
+                                                max_input_torque_nm,
+                                                premature_contact_wheel_angle_rad, ramp_profile)
+from gear_model.physics.parameters import ParameterError, load_parameters
 
 
 @pytest.fixture(scope='module')

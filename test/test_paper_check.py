@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gear_bench.commands import benchmark, paper_check
-from gear_model.model import GearPairModel
+from gear_model.physics.model import GearPairModel
 
 
 @pytest.fixture(scope='module')
@@ -26,7 +26,7 @@ def test_table5_max_dte_within_30_percent_and_ratio_within_15_percent(result):
 
 def test_max_dte_excludes_the_backlash_offset(result):
     model = GearPairModel.from_yaml(paper_check.default_model_path())
-    from gear_model.dynamics import simulate
+    from gear_model.physics.dynamics import simulate
     res = simulate(model, 0.2, 600, 5.0)
     d = res.mesh_deflection_m()
     assert np.allclose(res['dte[m]'] - d, res.spec.half_backlash_m)

@@ -11,9 +11,9 @@ import inspect
 
 import pytest
 
-from gear_model.actuators import BrakeParameters, ServoDriveParameters
-from gear_model.parameters import ParameterError
-from gear_model.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel
+from gear_model.bench.actuators import BrakeParameters, ServoDriveParameters
+from gear_model.physics.parameters import ParameterError
+from gear_model.bench.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel
 
 FS_HZ = 50_000
 #: bounds the physics states relative to another field, so a node can only give a loose absolute one

@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from gear_model.parameters import (ParameterError, default_config_path, load_parameters,
-                                   parameters_from_dict)
+from gear_model.physics.parameters import (ParameterError, default_config_path, load_parameters,
+                                           parameters_from_dict)
 
 
 @pytest.fixture(scope='module')
@@ -107,7 +107,7 @@ def test_default_config_path_falls_back_to_ament_share(monkeypatch):
     import os
     import sys
 
-    import gear_model.parameters as parameters
+    import gear_model.physics.parameters as parameters
     share = os.path.join(sys.prefix, 'share', 'gear_bench', 'config', 'gear_pair.yaml')
     monkeypatch.setattr(parameters.os.path, 'isfile', lambda path: path == share)
     assert parameters.default_config_path() == share

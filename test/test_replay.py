@@ -1,12 +1,12 @@
-"""gear_model.replay: the replayed pinion stays on the encoder angle whatever the torque balance."""
+"""gear_model.analysis.replay: the replayed pinion stays on the encoder angle whatever the torque balance."""
 import pytest
 
 from gear_bench.bag_reader import load_measurement
 from gear_bench.synth_bag import synthesize_bag
-from gear_model.chain import MeasurementChain
-from gear_model.compare import default_model_path
-from gear_model.model import GearPairModel
-from gear_model.replay import ANGLE_LOCK_LIMIT_RAD, replay
+from gear_model.bench.chain import MeasurementChain
+from gear_model.analysis.compare import default_model_path
+from gear_model.physics.model import GearPairModel
+from gear_model.analysis.replay import ANGLE_LOCK_LIMIT_RAD, replay
 
 MODEL = GearPairModel.from_yaml(default_model_path())
 
@@ -37,8 +37,8 @@ def test_replay_holds_the_encoder_angle_under_a_torque_imbalance(friction_bag, m
 
 def test_a_replay_without_the_lock_drifts(friction_bag):
     """Why the lock: the virtual speed loop without integral action sits off the angle by the imbalance."""
-    from gear_model import analysis as an
-    from gear_model.dynamics import PlantStepper
+    from gear_model.analysis import signals as an
+    from gear_model.physics.dynamics import PlantStepper
     import numpy as np
     m = friction_bag
     sl = m.segment_slice(m.segments[0])

@@ -1,4 +1,4 @@
-"""gear_model.residual: the floors a residual is judged against, with known answers.
+"""gear_model.analysis.residual: the floors a residual is judged against, with known answers.
 
 A short bag of the paper's pair (made by this project's plant: these tests pin the
 estimators, not a diagnosis) is compared with the model that made it; a known
@@ -13,12 +13,12 @@ import pytest
 
 from gear_bench.bag_reader import load_measurement
 from gear_bench.synth_bag import synthesize_bag
-from gear_model.calibration import CALIBRATION_TOLERANCE
-from gear_model.chain import MeasurementChain
-from gear_model.compare import default_model_path
-from gear_model.model import GearPairModel
-from gear_model.residual import (Comparison, alias_families, discrepancy_floor, discrepancy_variances, family_chi2,
-                                 order_family)
+from gear_model.analysis.calibration import CALIBRATION_TOLERANCE
+from gear_model.bench.chain import MeasurementChain
+from gear_model.analysis.compare import default_model_path
+from gear_model.physics.model import GearPairModel
+from gear_model.analysis.residual import (Comparison, alias_families, discrepancy_floor, discrepancy_variances, family_chi2,
+                                          order_family)
 
 MODEL = GearPairModel.from_yaml(default_model_path())
 

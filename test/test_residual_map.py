@@ -1,8 +1,8 @@
-"""gear_model.residual_map: where a residual lies and what leaves such a trace, with known answers."""
+"""gear_model.analysis.residual_map: where a residual lies and what leaves such a trace, with known answers."""
 import pytest
 
 from gear_model import effects
-from gear_model.residual_map import _load_scaling, describe, hints, load_class
+from gear_model.analysis.residual_map import _load_scaling, describe, hints, load_class
 
 
 @pytest.mark.parametrize('exponent, words', [(None, 'not measured (one load)'), (-0.8, 'falling with load'),

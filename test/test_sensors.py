@@ -1,13 +1,12 @@
-"""gear_model.sensors: encoder counting, torque-meter dynamics and noise, accelerometer chain."""
+"""gear_model.bench.sensors: encoder counting, torque-meter dynamics and noise, accelerometer chain."""
 import math
 import os
 
 import numpy as np
 import pytest
 
-from gear_model.parameters import ParameterError
-from gear_model.sensors import (AccelerometerModel, EncoderModel, STANDARD_GRAVITY_M_S2,
-                                TorqueMeterModel, node_parameters)
+from gear_model.bench.sensors import AccelerometerModel, EncoderModel, STANDARD_GRAVITY_M_S2, TorqueMeterModel
+from gear_model.physics.parameters import ParameterError, node_parameters
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FS = 50_000

@@ -1,4 +1,4 @@
-"""gear_model.signature: order amplitudes and noise floors with known answers (synthesized signals).
+"""gear_model.analysis.signature: order amplitudes and noise floors with known answers (synthesized signals).
 
 A shaft pair turning uniformly at 600 rpm (21/37 teeth), sampled at 50 kHz like the DAQ:
 a sinusoid at a known order must come out at that order with its amplitude and phase,
@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.geometry import GearGeometry
-from gear_model.measurement import Measurement, Segment
-from gear_model.parameters import load_parameters
-from gear_model.replay import Replay
-from gear_model.signature import measured_signature, model_signature, noise_floor
+from gear_model.physics.geometry import GearGeometry
+from gear_model.analysis.measurement import Measurement, Segment
+from gear_model.physics.parameters import load_parameters
+from gear_model.analysis.replay import Replay
+from gear_model.analysis.signature import measured_signature, model_signature, noise_floor
 
 FS = 50_000.0
 Z1, Z2 = 21, 37

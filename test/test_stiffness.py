@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from gear_model.geometry import GearGeometry
-from gear_model.mesh import build_mesh_stiffness
-from gear_model.parameters import ParameterError, load_parameters
-from gear_model.stiffness import (hertz_stiffness_n_m, pair_stiffness_n_m,
-                                  pair_stiffness_terms_n_m, tooth_compliances_m_n)
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.mesh import build_mesh_stiffness
+from gear_model.physics.parameters import ParameterError, load_parameters
+from gear_model.physics.stiffness import (hertz_stiffness_n_m, pair_stiffness_n_m,
+                                          pair_stiffness_terms_n_m, tooth_compliances_m_n)
 
 ALPHA = math.radians(20.0)
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from gear_model import effects
-from gear_model.compare import default_model_path
+from gear_model.analysis.compare import default_model_path
 from gear_model.effects import EffectError
-from gear_model.model import EffectSurface, GearPairModel
-from gear_model.parameters import ParameterError
+from gear_model.physics.model import EffectSurface, GearPairModel
+from gear_model.physics.parameters import ParameterError
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLES = os.path.join(REPO, 'docs', 'examples', 'effects')

@@ -11,7 +11,7 @@ A storage file damaged anywhere (``--force`` when metadata.yaml exists): an
 mcap chunk that does not parse, decompress or pass its CRC is lost and
 reading goes on at the next chunk (found from the summary's chunk index, or
 by scanning for the next self-consistent chunk header); a message that does
-not deserialize, or a block that breaks the framing of gear_model/blocks.py,
+not deserialize, or a block that breaks the framing of gear_model/bench/blocks.py,
 is dropped. What was lost is printed and recorded in the bag's custom_data
 (``gear_bench.recovered``); the bag reader then reports the missing blocks as
 ``seq`` gaps, and no operating condition spans them.
@@ -36,7 +36,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from gear_bench import recording
 from gear_bench.bag_reader import BLOCK_TYPE
-from gear_model import blocks
+from gear_model.bench import blocks
 
 
 #: a sidecar younger than this [s] means a live recorder (it is rewritten at every <= 1 s flush), when
@@ -223,7 +223,7 @@ def _sqlite_messages(path):
 
 
 def _decodable(data, msgtype, typestore):
-    """True if a message deserializes (and, for a block, follows the framing of gear_model/blocks.py)."""
+    """True if a message deserializes (and, for a block, follows the framing of gear_model/bench/blocks.py)."""
     try:
         msg = typestore.deserialize_cdr(data, msgtype)
         if msgtype == BLOCK_TYPE:

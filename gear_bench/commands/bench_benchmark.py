@@ -46,7 +46,7 @@ from gear_bench.node_common import BenchNode, SideNode
 from gear_bench import recording
 from gear_bench.launcher import BLOCK_TOPICS, Bench, BenchError
 from gear_bench.ros_io import BLOCK_QOS, block_to_msg
-from gear_model import blocks
+from gear_model.bench import blocks
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 #: status topics whose overrun / lag / late-command / dropped-block counters are reported

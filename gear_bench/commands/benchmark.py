@@ -3,7 +3,7 @@
 Case: config/models/paper.yaml (every paper effect on) at 600 rpm, 10 N m, 50 kHz
 output. Measured:
 
-* real-time factor of :func:`gear_model.dynamics.simulate` (simulated s / wall s,
+* real-time factor of :func:`gear_model.physics.dynamics.simulate` (simulated s / wall s,
   median and best of repeats, and simulated s / process CPU s; the kernel runs on
   one core), also with every catalogue effect on; the load average is printed
   because the machine is shared;
@@ -41,8 +41,8 @@ def _solve(model, duration_s, rpm, torque, fs, rtol, method, compiled, max_step=
     """(wall time of solve_ivp alone [s], DTE at the samples [m], nfev)."""
     from scipy.integrate import solve_ivp
 
-    from gear_model.dynamics import static_rolling_state
-    from gear_model.reference import CompiledRHS, ReferenceRHS
+    from gear_model.physics.dynamics import static_rolling_state
+    from gear_model.physics.reference import CompiledRHS, ReferenceRHS
     spec = model.build_spec(torque, rpm)
     w1 = rpm * math.pi / 30.0
     y0 = static_rolling_state(spec, w1, torque)
@@ -66,8 +66,8 @@ def measure(model_path=None, seconds=1.0, repeats=5, match_s=0.1, rpm=600.0, tor
             fs=50_000):
     """All benchmark figures as a JSON-ready dict."""
     from gear_bench.commands.paper_check import default_model_path
-    from gear_model.dynamics import simulate
-    from gear_model.model import GearPairModel
+    from gear_model.physics.dynamics import simulate
+    from gear_model.physics.model import GearPairModel
     path = model_path or default_model_path()
     model = GearPairModel.from_yaml(path)
     full = (model.with_effect('pinion_runout').with_effect('wheel_runout')

@@ -3,7 +3,7 @@
 Fits the ASSUMED bench values (gear-body radii, inertias, damping, POM
 modulus, backlash) and the measurement chain (accelerometer path, torque
 meters' offsets and spans) to a run of the healthy pair, each on its
-documented prior (gear_model/calibration.py, docs/diagnosis.md), and writes
+documented prior (gear_model/analysis/calibration.py, docs/diagnosis.md), and writes
 the calibrated model file: ``overrides`` with the fitted values,
 ``sensors`` with the fitted chain and a ``calibration`` section (estimates,
 uncertainties, the model's remaining error) that ``diagnose`` reads.
@@ -13,8 +13,8 @@ import os
 import sys
 
 from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, add_window_argument, check_output, load_inputs
-from gear_model.calibration import calibrate
-from gear_model.parameters import ParameterError
+from gear_model.analysis.calibration import calibrate
+from gear_model.physics.parameters import ParameterError
 
 
 def add_arguments(p):

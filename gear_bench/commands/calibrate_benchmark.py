@@ -12,8 +12,8 @@ import tempfile
 import time
 
 from gear_bench.commands.diagnose_benchmark import BENCH_SEED, record_bags
-from gear_model.calibration import calibrate
-from gear_model.chain import MeasurementChain
+from gear_model.analysis.calibration import calibrate
+from gear_model.bench.chain import MeasurementChain
 
 TARGET_S = 120.0
 

@@ -44,7 +44,7 @@ def _client(args):
 
 def _calibrated_model(args, client, out_dir):
     """The model file of the campaign: --model, or --calibrate-on's result (computed once)."""
-    from gear_model.compare import default_model_path
+    from gear_model.analysis.compare import default_model_path
     if not args.calibrate_on:
         return os.path.abspath(args.model or default_model_path())
     digest = bag_digest(args.calibrate_on)[:24]
@@ -63,8 +63,8 @@ def _calibrated_model(args, client, out_dir):
 def _calibrate(bag, model_path, out_path, effects_dirs):
     """Calibrate on a healthy bag and write the model file (a dask task); an error message or None."""
     from gear_bench.analysis_inputs import load_inputs
-    from gear_model.calibration import calibrate
-    from gear_model.parameters import ParameterError
+    from gear_model.analysis.calibration import calibrate
+    from gear_model.physics.parameters import ParameterError
     try:
         measurement, model, chain, _ = load_inputs(bag, model_path, None, effects_dirs)
         calibrated = calibrate(measurement, model, chain).calibrated_model()

@@ -46,10 +46,10 @@ def _campaign(bags, model_path, out, workers):
 
 def run(args):
     from gear_bench.endurance import write_endurance
-    from gear_model.calibration import calibrate
+    from gear_model.analysis.calibration import calibrate
     from gear_bench.analysis_inputs import load_inputs
-    from gear_model.compare import default_model_path
-    from gear_model.model import GearPairModel
+    from gear_model.analysis.compare import default_model_path
+    from gear_model.physics.model import GearPairModel
     work = tempfile.mkdtemp(prefix='gear_bench_campaign_benchmark_')
     bags_dir = os.path.join(work, 'bags')
     t = time.monotonic()

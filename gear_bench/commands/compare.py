@@ -4,7 +4,7 @@ Replays the bag's measured inputs through the model, aligns model and
 measurement in shaft angle (per-shaft TSA) and reports per operating
 condition: DTE RMS error, max-DTE error in % (Table 5 style), acceleration
 RMS error, error at each mesh harmonic and shaft-order sideband, the residual
-split by order / tooth / sector and in words (gear_model/compare.py,
+split by order / tooth / sector and in words (gear_model/analysis/compare.py,
 docs/analysis.md). Each ``--add`` is a step of the history: bare model ->
 +effect1 -> +effect2, with the error after each step. ``--report DIR`` writes
 ``report.md`` with PNG plots (matplotlib, Agg).
@@ -17,10 +17,10 @@ import numpy as np
 import yaml
 
 from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, add_window_argument, check_output, load_inputs, load_model
-from gear_model.compare import compare_history
-from gear_model.geometry import GearGeometry
-from gear_model.parameters import ParameterError
-from gear_model.signature import DTE_MESH_HARMONICS
+from gear_model.analysis.compare import compare_history
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.parameters import ParameterError
+from gear_model.analysis.signature import DTE_MESH_HARMONICS
 
 
 def add_arguments(p):

@@ -28,9 +28,9 @@ import time
 import yaml
 
 from gear_bench.analysis_inputs import InputError, load_inputs
-from gear_model.calibration import calibrate
-from gear_model.compare import compare
-from gear_model.diagnosis import diagnose
+from gear_model.analysis.calibration import calibrate
+from gear_model.analysis.compare import compare
+from gear_model.analysis.diagnosis import diagnose
 
 
 def add_arguments(p):

@@ -3,7 +3,7 @@
 Finds the physical effect the model is missing: fits every catalogue effect
 the model lacks (and a recalibration of the bench values) jointly with the
 nuisances that change between runs, ranks them by evidence (delta BIC) and
-prints the verdict (gear_model/diagnosis.py, docs/diagnosis.md). Run it
+prints the verdict (gear_model/analysis/diagnosis.py, docs/diagnosis.md). Run it
 with a model calibrated on a healthy run of the same bench
 (``gear-bench calibrate``). ``--write`` saves the model with the verdict's
 fix, ready for the next round.
@@ -12,8 +12,8 @@ import json
 import sys
 
 from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, add_window_argument, check_output, load_inputs
-from gear_model.diagnosis import FIT_WHEEL_REVOLUTIONS, diagnose
-from gear_model.parameters import ParameterError
+from gear_model.analysis.diagnosis import FIT_WHEEL_REVOLUTIONS, diagnose
+from gear_model.physics.parameters import ParameterError
 
 
 def add_arguments(p):

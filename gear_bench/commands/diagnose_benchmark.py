@@ -13,11 +13,11 @@ import os
 import tempfile
 import time
 
-from gear_model.calibration import calibrate
-from gear_model.chain import MeasurementChain
-from gear_model.compare import default_model_path
-from gear_model.diagnosis import diagnose
-from gear_model.model import GearPairModel
+from gear_model.analysis.calibration import calibrate
+from gear_model.bench.chain import MeasurementChain
+from gear_model.analysis.compare import default_model_path
+from gear_model.analysis.diagnosis import diagnose
+from gear_model.physics.model import GearPairModel
 
 TARGET_S = 60.0
 #: The benchmark's bench (a fixed draw, so that runs are comparable).

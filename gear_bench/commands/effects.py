@@ -10,7 +10,7 @@ import sys
 
 from gear_bench.analysis_inputs import InputError, add_effects_dir_argument, load_effects
 from gear_model import effects
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 
 def add_arguments(p):

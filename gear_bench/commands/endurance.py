@@ -17,8 +17,8 @@ def add_arguments(p):
 
 
 def run(args):
-    from gear_model.compare import default_model_path
-    from gear_model.model import GearPairModel
+    from gear_model.analysis.compare import default_model_path
+    from gear_model.physics.model import GearPairModel
     if os.path.exists(args.out):
         print('gear-bench endurance: error: %s exists already; give a new directory' % args.out, file=sys.stderr)
         return 2

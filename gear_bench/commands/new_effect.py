@@ -116,8 +116,8 @@ import os
 import numpy as np
 
 from gear_model import effects
-from gear_model.model import GearPairModel
-from gear_model.compare import default_model_path
+from gear_model.physics.model import GearPairModel
+from gear_model.analysis.compare import default_model_path
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

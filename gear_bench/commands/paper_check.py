@@ -39,13 +39,13 @@ CALIBRATION_BOUNDS_M = (0.004, 0.030)
 
 def default_model_path():
     """config/models/paper.yaml of the repository (or the installed share)."""
-    from gear_model.parameters import default_config_path
+    from gear_model.physics.parameters import default_config_path
     return os.path.join(os.path.dirname(default_config_path()), 'models', 'paper.yaml')
 
 
 def max_dte_m(model, input_torque_nm, pinion_speed_rpm=600.0, wheel_revolutions=2.0):
     """Maximum elastic mesh deflection (module docstring) in steady rolling [m]."""
-    from gear_model.dynamics import simulate
+    from gear_model.physics.dynamics import simulate
     z1, z2 = model.params.pinion.teeth, model.params.wheel.teeth
     wheel_rev_s = 60.0 / pinion_speed_rpm * z2 / z1
     res = simulate(model, SETTLE_S + wheel_revolutions * wheel_rev_s, pinion_speed_rpm,
@@ -94,7 +94,7 @@ def _spectrum(x, fs):
 
 def spectra_800rpm(model_offline, model_no_offline, input_torque_nm=20.0, duration_s=1.0):
     """DTE dominant frequency and acceleration harmonics at 800 rpm (Fig. 13)."""
-    from gear_model.dynamics import simulate
+    from gear_model.physics.dynamics import simulate
     out = {}
     fm = 800.0 / 60.0 * model_offline.params.pinion.teeth
     for label, model in (('offline_meshing', model_offline), ('no_offline_meshing', model_no_offline)):
@@ -121,8 +121,8 @@ def spectra_800rpm(model_offline, model_no_offline, input_torque_nm=20.0, durati
 
 def convergence(model, input_torque_nm=10.0, pinion_speed_rpm=600.0):
     """Step halving and RK4 vs solve_ivp (rtol 1e-9) on the Table 5 case."""
-    from gear_model.dynamics import simulate
-    from gear_model.reference import reference_simulate
+    from gear_model.physics.dynamics import simulate
+    from gear_model.physics.reference import reference_simulate
     coarse = simulate(model, 0.3, pinion_speed_rpm, input_torque_nm)
     fine = simulate(model, 0.3, pinion_speed_rpm, input_torque_nm, substeps=2 * coarse.substeps)
     a, b = coarse.mesh_deflection_m().max(), fine.mesh_deflection_m().max()
@@ -179,7 +179,7 @@ def effect_signatures(model, input_torque_nm=5.0, pinion_speed_rpm=600.0):
     Four wheel revolutions at 600 rpm, 5 N m, the model with and without the effect.
     """
     from gear_model import effects
-    from gear_model.dynamics import PlantStepper, simulate
+    from gear_model.physics.dynamics import PlantStepper, simulate
     z1, z2 = model.params.pinion.teeth, model.params.wheel.teeth
     f1 = pinion_speed_rpm / 60.0
     f2, fm = f1 * z1 / z2, f1 * z1
@@ -242,8 +242,8 @@ def effect_signatures(model, input_torque_nm=5.0, pinion_speed_rpm=600.0):
 
 def collect(model_path=None, calibrate=False):
     """All paper-check quantities as a JSON-ready dict (keys: docs/validation.md)."""
-    from gear_model.geometry import GearGeometry, mesh_frequency_hz, shaft_frequencies_hz
-    from gear_model.model import GearPairModel
+    from gear_model.physics.geometry import GearGeometry, mesh_frequency_hz, shaft_frequencies_hz
+    from gear_model.physics.model import GearPairModel
     path = model_path or default_model_path()
     model = GearPairModel.from_yaml(path)
     no_offline = model.without_effect('offline_meshing')

@@ -4,14 +4,14 @@ Subscribes ``truth/plant`` (the mesh acceleration), publishes ``daq/accel``
 (block ``accel_loa[m/s^2], accel_x[m/s^2]``, same t0_ns/seq as the plant
 block) and ``imu`` (sensor_msgs/Imu at 50 Hz: ``linear_acceleration.x`` =
 accel_x, ``.y`` = accel_loa of the window's last sample). Physics and voltage
-chain: :class:`gear_model.sensors.AccelerometerModel`.
+chain: :class:`gear_model.bench.sensors.AccelerometerModel`.
 """
 import sys
 
 from sensor_msgs.msg import Imu
 
 from gear_bench.node_common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
-from gear_model.sensors import AccelerometerModel
+from gear_model.bench.sensors import AccelerometerModel
 
 PARAMETERS = (
     ParamSpec('sensitivity_v_per_g', 0.1, 'sensor sensitivity [V/g]', min_value=1e-4, max_value=100.0),

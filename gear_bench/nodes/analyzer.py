@@ -4,7 +4,7 @@ Subscribes only to measured topics: ``daq/encoders``, ``daq/accel``,
 ``daq/torque`` (never ``truth/*``) and, when ``predictor_namespace`` is set,
 ``<predictor_namespace>/predicted`` (the model node in predictor mode); the
 blocks of one seq are processed together, in seq order (docs/analysis.md).
-Physics: :class:`gear_model.analysis.StreamingAnalyzer` (Eq. 32 on the line
+Physics: :class:`gear_model.analysis.streaming.StreamingAnalyzer` (Eq. 32 on the line
 of action, band-limited far below the encoder count order).
 
 Publishes (relative to the namespace):
@@ -49,9 +49,10 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from gear_bench.node_common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.analysis import StreamingAnalyzer, dte_from_encoders
-from gear_model.geometry import GearGeometry
-from gear_model.parameters import ParameterError, load_parameters
+from gear_model.analysis.signals import dte_from_encoders
+from gear_model.analysis.streaming import StreamingAnalyzer
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.parameters import ParameterError, load_parameters
 
 PARAMETERS = (
     ParamSpec('gear_pair', 'config/gear_pair.yaml', 'gear-pair YAML (base radii, tooth numbers)'),

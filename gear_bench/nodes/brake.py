@@ -2,7 +2,7 @@
 
 One controller scan per plant block (10 ms; the plant block is only the scan
 clock, the brake reads no plant channel): runs
-:class:`gear_model.actuators.MagneticPowderBrake` and publishes the brake torque
+:class:`gear_model.bench.actuators.MagneticPowderBrake` and publishes the brake torque
 on the wheel shaft on ``brake/block`` for the block its output reaches (seq =
 plant seq + ``PLC_IO_DELAY_SCANS``, as the drive; lockstep protocol in
 docs/nodes.md) and its state on ``brake/status``.
@@ -19,7 +19,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from gear_bench.node_common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, load_program, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import BRAKE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake
+from gear_model.bench.actuators import BRAKE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake
 
 _DEFAULTS = BrakeParameters()     # one set of defaults: the physics dataclass
 

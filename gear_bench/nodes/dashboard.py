@@ -21,7 +21,7 @@ from gear_bench.dashboard_state import BLOCK_TOPICS, SPECTRUM_TOPICS, STATUS_TOP
 from gear_bench.node_common import (BenchNode, NodeParameterError, ParamSpec, build_physics, declare_parameters,
                                     resolve_config_path, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
-from gear_model.parameters import load_parameters
+from gear_model.physics.parameters import load_parameters
 
 PARAMETERS = (
     ParamSpec('host', '127.0.0.1', 'address the page is served on (127.0.0.1: this machine only)'),

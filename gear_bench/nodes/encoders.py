@@ -3,14 +3,14 @@
 Subscribes ``truth/plant`` (the physical shaft angles), publishes
 ``daq/encoders`` (block: counts and quantized angles, same t0_ns/seq as the
 plant block) and ``joint_states`` (sensor_msgs/JointState at 50 Hz).
-Physics: :class:`gear_model.sensors.EncoderModel`.
+Physics: :class:`gear_model.bench.sensors.EncoderModel`.
 """
 import sys
 
 from sensor_msgs.msg import JointState
 
 from gear_bench.node_common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
-from gear_model.sensors import EncoderModel
+from gear_model.bench.sensors import EncoderModel
 
 PARAMETERS = (
     ParamSpec('pulses_per_rev', 3600, 'encoder lines per revolution [1/rev]', min_value=1,

@@ -4,7 +4,7 @@ Mode ``plant``: the "physical" pair of the ``scenario`` (its model plus hidden
 effects), driven by ``drive/block`` (the PLC's speed reference to the servo
 drive, whose speed loop is integrated here with the plant:
 ``speed_loop_bandwidth_hz``) and ``brake/block``; publishes ground
-truth on ``truth/plant`` (block of ``gear_model.dynamics.CHANNELS``, 500
+truth on ``truth/plant`` (block of ``gear_model.physics.dynamics.CHANNELS``, 500
 samples at 50 kHz), ``/clock`` in lockstep (``use_sim_time: true``; every
 ``clock_period_s`` of bench time, the end of the last integrated block) and
 ``gear_pair/status``. Lockstep protocol: docs/nodes.md.
@@ -39,11 +39,11 @@ from gear_bench.node_common import (BenchNode, ERROR, OK, WARN, NodeParameterErr
                                     time_msg)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model import effects
-from gear_model.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario, speed_reference_rad_s
-from gear_model.bench_plant import BenchPlant
-from gear_model.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError
+from gear_model.bench.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario, speed_reference_rad_s
+from gear_model.bench.bench_plant import BenchPlant
+from gear_model.physics.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
+from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError
 
 PARAMETERS = (
     ParamSpec('mode', 'plant', 'plant (the bench pair) or predictor (the user model)',

@@ -4,7 +4,7 @@ One PLC scan per plant block (10 ms): the drive reads its own motor encoder
 and current (the physical motor shaft: ``motor_angle[rad]`` and
 ``input_torque[N*m]`` of ``truth/plant``, the ground-truth reads allowed to an
 actuator, as a real drive reads its own encoder and current), runs
-:class:`gear_model.actuators.ServoDrive` (interlocks, ramp, watchdog) and
+:class:`gear_model.bench.actuators.ServoDrive` (interlocks, ramp, watchdog) and
 publishes the ramped speed reference on ``drive/block`` (``speed_reference[rpm]``
 at the gear input shaft, ``drive_enabled[-]`` 1 or 0 = output off) for the block the PLC's output
 reaches, seq = plant seq + ``PLC_IO_DELAY_SCANS`` (2: inputs latched at the
@@ -23,7 +23,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from gear_bench.node_common import (BenchNode, ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
                                     diagnostic_array, load_program, run_node)
 from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
-from gear_model.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
+from gear_model.bench.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
 
 _DEFAULTS = ServoDriveParameters()     # one set of defaults: the physics dataclass
 

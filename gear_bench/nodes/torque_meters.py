@@ -4,7 +4,7 @@ Subscribes ``truth/plant`` (shaft torques and speeds), publishes ``daq/torque``
 (block, same t0_ns/seq as the plant block) and ``input_wrench`` /
 ``output_wrench`` (geometry_msgs/WrenchStamped at 50 Hz, ``torque.z`` = mean
 measured torque over the 20 ms window). Physics:
-:class:`gear_model.sensors.TorqueMeterModel` (first-order bandwidth, gain, offset,
+:class:`gear_model.bench.sensors.TorqueMeterModel` (first-order bandwidth, gain, offset,
 seeded white noise, speed resolution).
 """
 import sys
@@ -12,7 +12,7 @@ import sys
 from geometry_msgs.msg import WrenchStamped
 
 from gear_bench.node_common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
-from gear_model.sensors import TorqueMeterModel
+from gear_model.bench.sensors import TorqueMeterModel
 
 PARAMETERS = (
     ParamSpec('input_bandwidth_hz', 500.0, 'input torque channel -3 dB frequency [Hz]',

@@ -27,7 +27,7 @@ import types
 
 from gear_model.effects.base import (ENTRY_KINDS, LOAD_SCALINGS, SIGNATURE_KINDS, Effect, EffectParameter,
                                      contract_problems)
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['Effect', 'EffectParameter', 'EffectError', 'ENTRY_KINDS', 'LOAD_SCALINGS', 'SIGNATURE_KINDS',
            'REGISTRY', 'CATALOGUE', 'ENTRY_POINT_GROUP', 'PAPER_EFFECTS', 'registered', 'get', 'origin',

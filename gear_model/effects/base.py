@@ -2,7 +2,7 @@
 
 An effect declares its parameters (unit, default, valid range), the paper
 equations it implements, how it enters the model and the signature it leaves in
-measurements; ``apply(spec)`` writes it into the :class:`gear_model.model.PlantSpec`
+measurements; ``apply(spec)`` writes it into the :class:`gear_model.physics.model.PlantSpec`
 that the dynamics kernel integrates.
 """
 import math
@@ -12,7 +12,7 @@ from typing import ClassVar, Optional, Tuple
 
 import numpy as np
 
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['EffectParameter', 'Effect', 'ENTRY_KINDS', 'LOAD_SCALINGS', 'SIGNATURE_KINDS', 'unit_suffix',
            'contract_problems']
@@ -132,7 +132,7 @@ class Effect:
         How the signature scales with the transmitted load: 'none' (amplitude
         independent of load), 'linear', 'inverse', 'sublinear'.
     mesh_switch : str or None
-        Keyword of :func:`gear_model.mesh.build_mesh_stiffness` the effect
+        Keyword of :func:`gear_model.physics.mesh.build_mesh_stiffness` the effect
         switches on (the model passes False for every switch of an inactive effect).
     paper : bool
         True for the effects of the paper's own model.

@@ -2,7 +2,7 @@
 import math
 
 from gear_model.effects.base import Effect, EffectParameter
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 
 class ProfileError(Effect):

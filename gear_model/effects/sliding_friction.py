@@ -13,7 +13,7 @@ class SlidingFriction(Effect):
         T_f1 = -mu sum_j F_j sgn(v_s,j) |N1 C_j|,   T_f2 = +mu sum_j F_j sgn(v_s,j) |N2 C_j|
 
     with F_j = F k_j / k the load share of pair j; ``sgn`` is regularised as
-    ``tanh(v_s / 0.02 m/s)`` (:data:`gear_model.dynamics.FRICTION_REGULARISATION_M_S`:
+    ``tanh(v_s / 0.02 m/s)`` (:data:`gear_model.physics.dynamics.FRICTION_REGULARISATION_M_S`:
     the reversal takes ~0.1 ms at 600 rpm instead of one integration step, whose
     position on the sampling grid would otherwise leave an artefact at non-mesh
     orders of the acceleration). The dissipated power

@@ -1,6 +1,6 @@
 """Effect ``tooth_defect``: local stiffness loss of one named wheel tooth."""
 from gear_model.effects.base import Effect, EffectParameter
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 
 #: loss_zone -> the share of the engagement (start, end) over which the loss acts.

@@ -8,7 +8,7 @@ path, the value and the valid range.
 
 Examples
 --------
->>> from gear_model.parameters import load_parameters
+>>> from gear_model.physics.parameters import load_parameters
 >>> p = load_parameters()
 >>> p.pinion.teeth, p.wheel.teeth
 (21, 37)
@@ -34,8 +34,12 @@ import yaml
 __all__ = [
     'ParameterError', 'GearParameters', 'MaterialParameters', 'TemperatureModel',
     'GearPairParameters', 'load_parameters', 'parameters_from_dict',
-    'default_config_path', 'undercut_limit_teeth',
+    'default_config_path', 'undercut_limit_teeth', 'node_parameters', 'SENSOR_NODES',
 ]
+
+#: The sensor nodes whose parameters make the measurement chain (gear_model.bench.chain): the sections of
+#: a ROS params file a model file's ``sensors`` may name.
+SENSOR_NODES = ('encoders', 'torque_meters', 'accelerometer')
 
 CONFIG_RELATIVE_PATH = os.path.join('config', 'gear_pair.yaml')
 
@@ -510,3 +514,28 @@ def load_parameters(path=None):
     with open(path, encoding='utf-8') as fh:
         tree = yaml.load(fh, Loader=_Loader)
     return parameters_from_dict(tree, source=path)
+
+
+def node_parameters(path, node_name):
+    """ROS parameters of ``node_name`` in a ``--params-file`` YAML (``/**`` then the node's keys).
+
+    Parameters
+    ----------
+    path : str
+        E.g. config/bench.yaml.
+    node_name : str
+        Node name without namespace (``torque_meters``).
+
+    Returns
+    -------
+    dict
+        ``ros__parameters`` merged from ``/**`` and every key whose last
+        component is ``node_name`` (``/bench/torque_meters``, ``/**/torque_meters``).
+    """
+    with open(path, encoding='utf-8') as fh:
+        tree = yaml.safe_load(fh) or {}
+    merged = dict((tree.get('/**') or {}).get('ros__parameters') or {})
+    for key, value in tree.items():
+        if key != '/**' and key.rstrip('/').split('/')[-1] == node_name:
+            merged.update((value or {}).get('ros__parameters') or {})
+    return merged

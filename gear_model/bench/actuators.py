@@ -20,8 +20,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import yaml
 
-from gear_model.model import GearPairModel
-from gear_model.parameters import ParameterError, default_config_path, load_parameters
+from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError, default_config_path, load_parameters
 
 __all__ = ['ServoDriveParameters', 'ServoDrive', 'DriveCommand',
            'BrakeParameters', 'MagneticPowderBrake', 'BrakeState',
@@ -164,7 +164,7 @@ class ServoDrive:
     as the speed reference of the drive, which the drive receives
     PLC_IO_DELAY_SCANS scans later (input-process-output cycle). The drive's
     own PI speed loop on its motor encoder runs much faster than the PLC
-    scan; it is therefore integrated with the plant (``gear_model.dynamics``
+    scan; it is therefore integrated with the plant (``gear_model.physics.dynamics``
     speed loop, ``speed_loop_bandwidth_hz`` of the gear_pair node), not here.
     The torque the drive delivered over the scan (its current measurement) is
     what the rated-power interlock and the torque-limit state use; the limit
@@ -253,7 +253,7 @@ class ServoDrive:
         (``motor_angle[rad]``, on the input-shaft side; the first block: its mean
         ``pinion_speed[rad/s]``); torque: its current measurement (mean
         ``input_torque[N*m]``). ``channels`` names the columns of ``data``
-        (``gear_model.dynamics.CHANNELS``). Returns :meth:`scan`'s DriveCommand.
+        (``gear_model.physics.dynamics.CHANNELS``). Returns :meth:`scan`'s DriveCommand.
         """
         channels = list(channels)
         angle = float(data[-1, channels.index('motor_angle[rad]')])
@@ -519,7 +519,7 @@ class Scenario:
         return None if i is None else self.operating_points[i]
 
     def plant_model(self):
-        """The plant's :class:`gear_model.model.GearPairModel` (hidden effects included)."""
+        """The plant's :class:`gear_model.physics.model.GearPairModel` (hidden effects included)."""
         return GearPairModel.from_dict(self._plant_tree, base_dir=self._plant_base_dir)
 
 

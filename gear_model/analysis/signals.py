@@ -1,7 +1,8 @@
 """Analysis of bench signals: DTE from encoders, spectra, orders, TSA, floor.
 
-Small pure functions on numpy arrays (no ROS import), used by the analyzer
-node, ``gear-bench compare`` and the diagnosis.
+Small pure functions on numpy arrays (no ROS import), used by the live
+analyzer (:mod:`gear_model.analysis.streaming`), ``gear-bench compare`` and the
+diagnosis.
 
 - DTE on the line of action from the two encoder angles: Eq. 32 of the paper
   (``DTE = theta2 * i - theta1`` in pinion angle) multiplied by ``-rb1``, the
@@ -18,20 +19,19 @@ node, ``gear-bench compare`` and the diagnosis.
 Examples
 --------
 >>> import numpy as np
->>> from gear_model.analysis import order_spectrum
+>>> from gear_model.analysis.signals import order_spectrum
 >>> x = np.cos(21 * 2 * np.pi * np.arange(1344) / 1344)
 >>> orders, c = order_spectrum(x)
 >>> int(orders[np.argmax(abs(c))]), round(float(abs(c[21])), 6)
 (21, 1.0)
 """
-from collections import deque
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 from scipy import signal
 
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 __all__ = [
     'ENCODER_COUNTS_PER_REV', 'dte_from_angles', 'dte_from_encoders', 'encoder_count_loa_m', 'lowpass_zero_phase',
@@ -40,7 +40,7 @@ __all__ = [
     'shaft_tsa', 'shaft_tsas', 'without_mesh_orders', 'OrderComponent', 'order_components', 'OrderSplit',
     'split_energy_by_order',
     'split_by_tooth', 'split_by_sector', 'describe_order_split', 'dominant_mesh_harmonic',
-    'mesh_frequency_estimate', 'MeasurementFloor', 'measurement_floor', 'StreamingAnalyzer',
+    'mesh_frequency_estimate', 'MeasurementFloor', 'measurement_floor',
 ]
 
 #: 3600 pulses/rev (Table 4, E6C3-CWZ3EH) counted x4 in quadrature.
@@ -839,204 +839,3 @@ def measurement_floor(rb1_m, rb2_m, sample_rate_hz, cutoff_hz, n_pinion_revoluti
     w = band / np.sqrt(_positive('n_wheel_revolutions', n_wheel_revolutions))
     sync = float(np.hypot(p, w))
     return MeasurementFloor(sample, float(band), float(p), float(w), sync, float(np.sqrt(2.0) * sync))
-
-
-class _Ring:
-    """Last ``capacity`` samples of a contiguous stream of blocks; a time gap restarts it."""
-
-    def __init__(self, capacity, n_channels):
-        self.capacity = int(capacity)
-        self.blocks = deque()
-        self.n_samples = 0
-        self.next_t0_ns = None
-        self.newest_ns = None
-        self.n_channels = n_channels
-        self._window = None
-
-    def push(self, t0_ns, period_ns, data):
-        self._window = None
-        data = np.asarray(data, dtype=float).reshape(-1, self.n_channels)
-        if self.next_t0_ns is not None and t0_ns != self.next_t0_ns:
-            self.blocks.clear()
-            self.n_samples = 0
-        self.blocks.append((t0_ns, data))
-        self.n_samples += data.shape[0]
-        self.next_t0_ns = t0_ns + data.shape[0] * period_ns
-        self.newest_ns = self.next_t0_ns - period_ns
-        while self.n_samples - self.blocks[0][1].shape[0] >= self.capacity:
-            self.n_samples -= self.blocks.popleft()[1].shape[0]
-
-    def window(self):
-        """``(t0_ns, data)`` of the buffered samples, oldest first (built once per push)."""
-        if not self.blocks:
-            return None, np.empty((0, self.n_channels))
-        if self._window is None:
-            self._window = (self.blocks[0][0], np.concatenate([d for _, d in self.blocks]))
-        return self._window
-
-
-class StreamingAnalyzer:
-    """Live DTE, spectra and metrics over the last ``window_s`` of blocks.
-
-    Feed it the measured encoder and accelerometer blocks (and, when a
-    predictor runs, its predicted ``dte[m]``) as they arrive; ask for
-    :meth:`metrics` at the publish rate. A time gap in a stream restarts that
-    stream's window (a window never spans a dropped block).
-
-    Parameters
-    ----------
-    rb1_m, rb2_m : float
-        Base radii [m].
-    z1, z2 : int
-        Tooth numbers.
-    sample_rate_hz : int
-        DAQ rate [Hz].
-    window_s : float
-        Analysis window [s].
-    counts_per_rev : int
-        Encoder counts per revolution.
-    max_mesh_harmonic : int
-        DTE band edge (half an order above this mesh harmonic).
-    prediction_delay_s : float
-        The residual leaves out the newest this-many seconds of the window,
-        which the predictor may not have reached yet [s].
-    """
-
-    def __init__(self, rb1_m, rb2_m, z1, z2, sample_rate_hz, window_s=1.0,
-                 counts_per_rev=ENCODER_COUNTS_PER_REV, max_mesh_harmonic=4, prediction_delay_s=0.05):
-        self.rb1_m = _positive('rb1_m', rb1_m)
-        self.rb2_m = _positive('rb2_m', rb2_m)
-        self.z1, self.z2 = int(z1), int(z2)
-        self.fs = _positive('sample_rate_hz', sample_rate_hz)
-        self.period_ns = int(round(1e9 / self.fs))
-        capacity = int(round(_positive('window_s', window_s) * self.fs))
-        self.counts_per_rev = counts_per_rev
-        self.max_mesh_harmonic = max_mesh_harmonic
-        self._enc = _Ring(capacity, 2)
-        self._acc = _Ring(capacity, 1)
-        self._pred = _Ring(2 * capacity, 3)     # may run ahead of the measured window
-        if not 0.0 <= prediction_delay_s < window_s:
-            raise ParameterError('prediction_delay_s', prediction_delay_s, '0 <= delay < window_s=%g s' % window_s)
-        self.prediction_delay_samples = int(round(prediction_delay_s * self.fs))
-        self._accel_spectrum_cache = (None, None)
-
-    @property
-    def newest_sample_ns(self):
-        """Acquisition time of the newest encoder or accelerometer sample [ns], or None."""
-        times = [r.newest_ns for r in (self._enc, self._acc) if r.newest_ns is not None]
-        return max(times) if times else None
-
-    def push_encoders(self, t0_ns, pinion_angle_rad, wheel_angle_rad):
-        """Add an encoder block (angles [rad]) starting at ``t0_ns``."""
-        self._enc.push(int(t0_ns), self.period_ns, np.column_stack([pinion_angle_rad, wheel_angle_rad]))
-
-    def push_accel(self, t0_ns, accel_loa_m_s2):
-        """Add an accelerometer block (acceleration along the line of action [m/s^2])."""
-        self._acc.push(int(t0_ns), self.period_ns, accel_loa_m_s2)
-
-    def push_prediction(self, t0_ns, dte_m, pinion_angle_rad, wheel_angle_rad):
-        """Add a predictor block (the model's ``dte[m]`` and shaft angles [rad]) for residual metrics."""
-        self._pred.push(int(t0_ns), self.period_ns, np.column_stack([dte_m, pinion_angle_rad, wheel_angle_rad]))
-
-    def _pinion_frequency(self, th1):
-        t = np.arange(th1.size) / self.fs
-        return shaft_frequency_hz(t, th1) if th1.size > 2 else 0.0
-
-    def _band(self, f1):
-        return _band_edge_hz(self.max_mesh_harmonic, self.z1 * f1, self.fs)
-
-    def _filtered_dte(self):
-        t0, enc = self._enc.window()
-        if enc.shape[0] < 64:
-            return t0, None, 0.0
-        dte = dte_from_encoders(enc[:, 0], enc[:, 1], self.rb1_m, self.rb2_m, self.counts_per_rev)
-        f1 = self._pinion_frequency(enc[:, 0])
-        if f1 <= 0 or self._band(f1) * enc.shape[0] / self.fs < 4:
-            return t0, dte, f1   # standing still or window too short to band-limit
-        return t0, lowpass_zero_phase(dte, self.fs, self._band(f1)), f1
-
-    def metrics(self):
-        """Current metrics; keys name their units (NaN where not yet computable)."""
-        m = dict.fromkeys(('dte_mean_m', 'dte_rms_m', 'max_dte_m', 'dte_p2p_m', 'accel_rms_m_s2',
-                           'pinion_frequency_hz', 'mesh_frequency_hz', 'mesh_frequency_from_encoder_hz',
-                           'dominant_mesh_harmonic', 'residual_rms_m', 'residual_mean_m',
-                           'window_s'), float('nan'))
-        m['residual_words'] = ''
-        t0, dte, f1 = self._filtered_dte()
-        if dte is not None:
-            m.update(dte_mean_m=float(dte.mean()), dte_rms_m=float(dte.std()), max_dte_m=float(dte.max()),
-                     dte_p2p_m=float(np.ptp(dte)), pinion_frequency_hz=f1,
-                     mesh_frequency_from_encoder_hz=f1 * self.z1, window_s=dte.size / self.fs)
-            self._residual(m, t0)
-        _, acc = self._acc.window()
-        if acc.shape[0] >= 64:
-            a = acc[:, 0]
-            m['accel_rms_m_s2'] = float(np.sqrt(np.mean((a - a.mean()) ** 2)))
-            if f1 > 0 and self.z1 * f1 * 1.1 < 0.5 * self.fs:
-                freq, amp = self._accel_spectrum()
-                if freq[1] < 0.05 * self.z1 * f1:
-                    m['mesh_frequency_hz'] = mesh_frequency_estimate(freq, amp, self.z1 * f1)
-                    n_harm = max(1, min(10, int(0.5 * self.fs / (self.z1 * f1)) - 1))
-                    m['dominant_mesh_harmonic'] = float(
-                        dominant_mesh_harmonic(freq, amp, m['mesh_frequency_hz'], n_harm)[0])
-        return m
-
-    def _residual(self, m, t0):
-        """Synchronous residual: measured minus predicted DTE, per-shaft TSA each on its own angles.
-
-        Over the measured window without its newest ``prediction_delay_s``
-        (the predictor runs behind the bench), once the predictions cover that
-        span, so the numbers do not depend on when predicted blocks arrive.
-        Each record is averaged against its own shaft angles (the predictor's
-        angles need not equal the bench's: the tooth geometry is referenced to
-        each one's angle), the split and the RMS as ``gear-bench compare``:
-        ``residual_rms_m`` (mean removed), ``residual_mean_m`` (difference of
-        the means: it holds the offset between the encoders' zero and the
-        model's DTE zero) and ``residual_words``.
-        """
-        p0, pred = self._pred.window()
-        _, enc = self._enc.window()
-        if p0 is None:
-            return
-        n = enc.shape[0] - self.prediction_delay_samples
-        if n < 64 or p0 > t0 or p0 + pred.shape[0] * self.period_ns < t0 + n * self.period_ns:
-            m['residual_words'] = 'waiting for predictions that cover the measured window'
-            return
-        j = (t0 - p0) // self.period_ns
-        # fresh contiguous copies: the same numbers to the last digit whatever the ring layout
-        enc, pred = np.array(enc[:n], order='F'), np.array(pred[j:j + n], order='F')
-        t = np.arange(n) / self.fs
-        try:
-            meas = shaft_tsa(t, enc[:, 0], enc[:, 1], dte_from_encoders(
-                enc[:, 0], enc[:, 1], self.rb1_m, self.rb2_m, self.counts_per_rev), self.fs, self.z1, self.z2,
-                self.max_mesh_harmonic, counts_per_rev=self.counts_per_rev)
-            model = shaft_tsa(t, pred[:, 1], pred[:, 2], pred[:, 0], self.fs, self.z1, self.z2,
-                              self.max_mesh_harmonic, counts_per_rev=self.counts_per_rev)
-        except ParameterError:      # less than a revolution of each shaft in common
-            return
-        dp, dw = meas.pinion.mean - model.pinion.mean, meas.wheel.mean - model.wheel.mean
-        split = split_energy_by_order(dp, dw, self.z1, self.z2)
-        m['residual_rms_m'] = float(np.sqrt(split.energy_total))
-        m['residual_mean_m'] = float(dp.mean())
-        m['residual_words'] = describe_order_split(split)
-
-    def _accel_spectrum(self):
-        """Amplitude spectrum of the accelerometer window (computed once per new block)."""
-        key = (self._acc.newest_ns, self._acc.n_samples)
-        if self._accel_spectrum_cache[0] != key:
-            a = self._acc.window()[1][:, 0]
-            self._accel_spectrum_cache = (key, amplitude_spectrum(a - a.mean(), self.fs))
-        return self._accel_spectrum_cache[1]
-
-    def spectra(self, max_frequency_hz=None):
-        """``{'dte': (frequency_hz, amplitude_m), 'accel': (frequency_hz, amplitude_m_s2)}``."""
-        out = {}
-        _, enc = self._enc.window()
-        if enc.shape[0] >= 64:
-            dte = dte_from_angles(enc[:, 0], enc[:, 1], self.rb1_m, self.rb2_m)
-            out['dte'] = amplitude_spectrum(dte - dte.mean(), self.fs)
-        if self._acc.window()[1].shape[0] >= 64:
-            out['accel'] = self._accel_spectrum()
-        if max_frequency_hz is not None:
-            out = {k: (f[f <= max_frequency_hz], a[f <= max_frequency_hz]) for k, (f, a) in out.items()}
-        return out

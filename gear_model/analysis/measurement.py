@@ -4,15 +4,15 @@
 truth), the operating conditions :func:`find_segments` finds in them
 (plateaus of measured speed and torques), how the encoders were zeroed and
 the sensor parameters the bench recorded. It is the input of
-:mod:`gear_model.compare`, :mod:`gear_model.calibration` and
-:mod:`gear_model.diagnosis`.
+:mod:`gear_model.analysis.compare`, :mod:`gear_model.analysis.calibration` and
+:mod:`gear_model.analysis.diagnosis`.
 """
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from gear_model import analysis as an
-from gear_model.parameters import ParameterError
+from gear_model.analysis import signals as an
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['Segment', 'find_segments', 'Measurement', 'ENCODER_ZERO_AT_REST', 'ENCODER_ZERO_UNDER_LOAD']
 

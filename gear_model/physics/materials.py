@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['OperatingTemperature', 'root_temperature_c', 'operating_temperature',
            'transmitted_power_w', 'pitch_line_speed_m_s']

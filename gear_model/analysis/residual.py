@@ -1,7 +1,7 @@
 """Model vs measurement in the order domain: the whitened residual, per-bag nuisance profiled.
 
 The third step of a comparison. For each condition, the measured signature
-``X`` (:mod:`gear_model.signature`) and the model's ``P`` (a replay's
+``X`` (:mod:`gear_model.analysis.signature`) and the model's ``P`` (a replay's
 signature) give one complex residual per order::
 
     r_n = X_n - exp(i phi_n) P_n                    DTE
@@ -29,7 +29,7 @@ pull them:
 
 Each complex residual is divided by its standard deviation
 ``sigma_n^2 = noise_n + (tau |P0_n|)^2 + D_f`` (measured noise,
-:func:`gear_model.signature.noise_floor`; the model's tolerance ``tau``
+:func:`gear_model.analysis.signature.noise_floor`; the model's tolerance ``tau``
 relative to the *base* model's DTE ``P0``, or to the measured acceleration
 (whose path gain is known only after a calibration); and the bench's
 *discrepancy floor* ``D_f`` of the order's family: what the calibrated model
@@ -48,11 +48,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from gear_model.geometry import GearGeometry
-from gear_model.parameters import ParameterError
-from gear_model.replay import replay
-from gear_model.signature import (BLOCKS, integration_floor, measured_signature, model_signature, noise_floor,
-                                  quantization_floor)
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.parameters import ParameterError
+from gear_model.analysis.replay import replay
+from gear_model.analysis.signature import (BLOCKS, integration_floor, measured_signature, model_signature, noise_floor,
+                                           quantization_floor)
 
 __all__ = ['ConditionTarget', 'Evaluation', 'Residual', 'Comparison', 'loss_torque_sd_nm', 'PHASE_GRID_POINTS',
            'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM', 'FAMILY_Z_LIMIT', 'FAMILY_RATIO_LIMIT',
@@ -69,9 +69,9 @@ class ConditionTarget:
 
     Attributes
     ----------
-    segment : gear_model.measurement.Segment
+    segment : gear_model.analysis.measurement.Segment
         The span compared.
-    measured : gear_model.signature.Signature
+    measured : gear_model.analysis.signature.Signature
     noise : dict
         (signal, shaft) -> noise variance per order of ``measured`` (the larger
         of the measured noise and the encoders' counting error).
@@ -164,8 +164,8 @@ class Residual:
     Parameters
     ----------
     targets : sequence of ConditionTarget
-    geometry : gear_model.geometry.GearGeometry
-    chain : gear_model.chain.MeasurementChain
+    geometry : gear_model.physics.geometry.GearGeometry
+    chain : gear_model.bench.chain.MeasurementChain
         The base chain (sets the tolerance weights of the acceleration).
     sample_rate_hz : float
     base : sequence of (Signature, float)
@@ -365,18 +365,18 @@ class Comparison:
     measured signature on the whole condition and on a fit window (its first
     ``window_wheel_revolutions``), the measured noise, and the base model's
     replay (its prediction sets the tolerance weights; its motion, the
-    encoders' counting error, :func:`gear_model.signature.quantization_floor`;
+    encoders' counting error, :func:`gear_model.analysis.signature.quantization_floor`;
     a replay with twice the RK4 steps, the model's discretisation error,
-    :func:`gear_model.signature.integration_floor`).
+    :func:`gear_model.analysis.signature.integration_floor`).
     :meth:`evaluate` replays a model (cached) and returns its
     :class:`Evaluation`.
 
     Parameters
     ----------
-    measurement : gear_model.measurement.Measurement
+    measurement : gear_model.analysis.measurement.Measurement
     model : GearPairModel
         The base model.
-    chain : gear_model.chain.MeasurementChain
+    chain : gear_model.bench.chain.MeasurementChain
     tolerance : dict
         ``{'dte': tau, 'accel': tau}``, the model's relative uncertainty.
     accel_gain_sd : float

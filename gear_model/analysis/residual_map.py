@@ -3,7 +3,7 @@
 What an ``unexplained`` diagnosis tells the user to look for. From the
 model's residual (measured - model, nuisances fitted) at every shaft order:
 
-* **families** above the floor (:func:`gear_model.residual.family_chi2`):
+* **families** above the floor (:func:`gear_model.analysis.residual.family_chi2`):
   shaft order n of one shaft, split into the order itself (n x f_shaft) and
   its sidebands around the mesh harmonics (k fm +- n f_shaft); the mesh
   harmonics, by harmonic;
@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
-from gear_model import analysis
-from gear_model.residual import FAMILY_Z_LIMIT, family_row, order_family, order_terms
+from gear_model.analysis import signals as analysis
+from gear_model.analysis.residual import FAMILY_Z_LIMIT, family_row, order_family, order_terms
 
 __all__ = ['locate', 'hints', 'describe', 'wheel_residual_tsa', 'wheel_tooth_energy', 'load_class',
            'TOOTH_PEAK_RATIO']
@@ -110,11 +110,11 @@ def locate(evaluation, comparison, families):
 
     Parameters
     ----------
-    evaluation : gear_model.residual.Evaluation
+    evaluation : gear_model.analysis.residual.Evaluation
         The model's residual (the null: nuisances fitted).
-    comparison : gear_model.residual.Comparison
+    comparison : gear_model.analysis.residual.Comparison
     families : list of dict
-        :func:`gear_model.residual.family_chi2` of ``evaluation``.
+        :func:`gear_model.analysis.residual.family_chi2` of ``evaluation``.
 
     Returns
     -------

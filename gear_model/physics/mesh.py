@@ -18,12 +18,12 @@ from types import MappingProxyType
 
 import numpy as np
 
-from gear_model.geometry import GearGeometry
-from gear_model.materials import operating_temperature
-from gear_model.offline_meshing import offline_meshing as real_contact_path
-from gear_model.offline_meshing import ramp_profile
-from gear_model.parameters import ParameterError
-from gear_model.stiffness import pair_stiffness_n_m, pair_stiffness_terms_n_m
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.materials import operating_temperature
+from gear_model.physics.offline_meshing import offline_meshing as real_contact_path
+from gear_model.physics.offline_meshing import ramp_profile
+from gear_model.physics.parameters import ParameterError
+from gear_model.physics.stiffness import pair_stiffness_n_m, pair_stiffness_terms_n_m
 
 __all__ = ['MeshStiffness', 'build_mesh_stiffness', 'PAIR_GRID_POINTS']
 

@@ -2,7 +2,7 @@
 
 Pure classes with explicit state (no ROS import). ``measure(channels, data)``
 takes a block of plant samples (ground-truth channels of
-``gear_model.dynamics.CHANNELS``, any subset that contains what the sensor
+``gear_model.physics.dynamics.CHANNELS``, any subset that contains what the sensor
 needs) and returns the measured block for the channels in ``CHANNELS``.
 Blocks must be fed in acquisition order; the state (filters, noise stream,
 encoder zero) is carried between calls, so cutting a run into blocks
@@ -13,13 +13,11 @@ config/bench.yaml (``X.from_mapping(node_parameters(...))``).
 import math
 
 import numpy as np
-import yaml
 from scipy import signal
 
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
-__all__ = ['EncoderModel', 'TorqueMeterModel', 'AccelerometerModel', 'node_parameters',
-           'STANDARD_GRAVITY_M_S2']
+__all__ = ['EncoderModel', 'TorqueMeterModel', 'AccelerometerModel', 'STANDARD_GRAVITY_M_S2']
 
 STANDARD_GRAVITY_M_S2 = 9.80665
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
@@ -50,31 +48,6 @@ def _column(channels, data, name):
 
 def _pick(mapping, keys):
     return {k: mapping[k] for k in keys if k in mapping}
-
-
-def node_parameters(path, node_name):
-    """ROS parameters of ``node_name`` in a ``--params-file`` YAML (``/**`` then the node's keys).
-
-    Parameters
-    ----------
-    path : str
-        E.g. config/bench.yaml.
-    node_name : str
-        Node name without namespace (``torque_meters``).
-
-    Returns
-    -------
-    dict
-        ``ros__parameters`` merged from ``/**`` and every key whose last
-        component is ``node_name`` (``/bench/torque_meters``, ``/**/torque_meters``).
-    """
-    with open(path, encoding='utf-8') as fh:
-        tree = yaml.safe_load(fh) or {}
-    merged = dict((tree.get('/**') or {}).get('ros__parameters') or {})
-    for key, value in tree.items():
-        if key != '/**' and key.rstrip('/').split('/')[-1] == node_name:
-            merged.update((value or {}).get('ros__parameters') or {})
-    return merged
 
 
 class _FirstOrderLowPass:

@@ -13,7 +13,7 @@ with A_x = 2 y b and I_x = (2/3) y^3 b (Eq. 22), x along the tooth centreline
 from the gear centre, y the half tooth thickness, a_B the angle between the
 normal load and the perpendicular to the centreline. The integrals run from
 the root point D to the load point on the real profile (involute + radial
-line from the base circle to the root circle, see ``gear_model.geometry``)
+line from the base circle to the root circle, see ``gear_model.physics.geometry``)
 by Gauss-Legendre quadrature. Hertz, Eqs. (14)-(15): K_h = pi b / (2 E')
 with E' = (1 - nu1^2)/E1 + (1 - nu2^2)/E2; this equals Yang's
 pi E b / (4 (1 - nu^2)) for two equal materials. One pair, Eq. (12):
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gear_model.geometry import involute
+from gear_model.physics.geometry import involute
 
 __all__ = ['SAINSOT_COEFFICIENTS', 'tooth_compliances_m_n', 'hertz_stiffness_n_m',
            'pair_stiffness_terms_n_m', 'pair_stiffness_n_m', 'TERM_NAMES']

@@ -2,7 +2,7 @@
 
 The second step of a comparison. A record (measured, or a model replay) is
 band-limited to ``DTE_MESH_HARMONICS`` mesh harmonics and time-synchronously
-averaged per shaft (:func:`gear_model.analysis.shaft_tsas`); the complex
+averaged per shaft (:func:`gear_model.analysis.signals.shaft_tsas`); the complex
 order amplitudes of the two TSAs are its :class:`Signature`. In it:
 
 * pinion orders ``1 .. (K + 1/2) z1`` (the mesh harmonics ``k z1``, the
@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gear_model import analysis as an
+from gear_model.analysis import signals as an
 
 __all__ = ['DTE_MESH_HARMONICS', 'BLOCKS', 'Signature', 'measured_signature', 'model_signature',
            'NoiseFloor', 'noise_floor', 'quantization_floor', 'integration_floor', 'aligned_wheel_revolutions',
@@ -47,13 +47,13 @@ class Signature:
 
     Attributes
     ----------
-    dte, accel : gear_model.analysis.ShaftTsa
+    dte, accel : gear_model.analysis.signals.ShaftTsa
     z1, z2 : int
     orders : dict
         shaft -> int array of the orders kept (module docstring).
     spectra : dict
         (signal, shaft) -> complex amplitudes at ``orders[shaft]``.
-    torque : gear_model.analysis.ShaftTsa
+    torque : gear_model.analysis.signals.ShaftTsa
         Of the input torque.
     """
 
@@ -116,7 +116,7 @@ def model_signature(replay, geometry, part=slice(None)):
 
     Its spectra also hold ``('accel_deflection', shaft)``: the mesh deflection's
     acceleration, what an accelerometer of response ``mesh_deflection`` sees
-    (:data:`gear_model.sensors.AccelerometerModel.RESPONSES`); when the model has
+    (:data:`gear_model.bench.sensors.AccelerometerModel.RESPONSES`); when the model has
     no transmission error it is the acceleration itself (no extra average).
     """
     r = replay

@@ -6,7 +6,7 @@ measures them through its encoders, torque-speed meters and accelerometer.
 analysis needs to compare like with like (the ``encoders``,
 ``torque_meters`` and ``accelerometer`` node parameters of
 ``config/bench.yaml``, validated by the sensor models of
-:mod:`gear_model.sensors`):
+:mod:`gear_model.bench.sensors`):
 
 * encoders: counts per revolution (quantization floor);
 * torque meters: zero offset and span (gain), ``T_meas = gain T + offset``;
@@ -14,7 +14,7 @@ analysis needs to compare like with like (the ``encoders``,
   (``loa_path_gain``), its structural mode (``loa_resonance_hz``,
   ``loa_damping_ratio``), and what the seat responds to (``response``: the
   gears' relative acceleration, or the mesh deflection's; a form, not a
-  value: :data:`gear_model.sensors.AccelerometerModel.RESPONSES`).
+  value: :data:`gear_model.bench.sensors.AccelerometerModel.RESPONSES`).
 
 Where it comes from (:func:`resolve_chain`): the model file's ``sensors``
 section (a calibration writes the fitted values there), else the values the
@@ -31,15 +31,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from gear_model.parameters import ParameterError
-from gear_model.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel
+from gear_model.physics.parameters import SENSOR_NODES, ParameterError, node_parameters
+from gear_model.bench.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel
 
 __all__ = ['MeasurementChain', 'SENSOR_NODES', 'SENSOR_PARAMETERS_TOPIC', 'sensor_parameters_json',
-           'parse_sensor_parameters', 'resolve_chain']
+           'parse_sensor_parameters', 'read_model_sensors', 'resolve_chain']
 
-#: Sensor node -> the sensor model class that validates its parameters.
-_MODELS = {'encoders': EncoderModel, 'torque_meters': TorqueMeterModel, 'accelerometer': AccelerometerModel}
-SENSOR_NODES = tuple(_MODELS)
+#: Sensor node (gear_model.physics.parameters.SENSOR_NODES) -> the sensor model class that validates its parameters.
+_MODELS = dict(zip(SENSOR_NODES, (EncoderModel, TorqueMeterModel, AccelerometerModel)))
 #: Topic (relative to the bench namespace) on which each sensor node publishes its parameters
 #: (std_msgs/String, JSON ``{"node": name, "parameters": {...}}``, transient local).
 SENSOR_PARAMETERS_TOPIC = 'daq/sensor_parameters'
@@ -218,13 +217,23 @@ def _mode_response(resonance_hz, damping_ratio, sample_rate_hz, frequency_hz):
     return h.reshape(np.shape(frequency_hz))
 
 
+def read_model_sensors(value):
+    """A model's ``sensors`` as ``{node: {parameter: value}}``: a mapping as it is, or the sensor nodes' sections
+    of the ROS params file it names (only the chain's parameters of them), or None."""
+    if not isinstance(value, str):
+        return value
+    return {node: {k: v for k, v in node_parameters(value, node).items() if k in _defaults(node)}
+            for node in SENSOR_NODES}
+
+
 def resolve_chain(model_sensors=None, model_path=None, bag_sensors=None):
     """The chain an analysis uses, and the warnings that say where it came from.
 
     Parameters
     ----------
-    model_sensors : dict, optional
-        The model file's ``sensors`` section (wins, per parameter).
+    model_sensors : dict or str, optional
+        The model file's ``sensors`` section (wins, per parameter): a mapping, or a params
+        file's path (:func:`read_model_sensors`).
     model_path : str, optional
         The model file (named in ``source``).
     bag_sensors : dict, optional
@@ -239,6 +248,7 @@ def resolve_chain(model_sensors=None, model_path=None, bag_sensors=None):
             for node, values in (bag_sensors or {}).items() if node in _MODELS}
     # (a bag recorded by another version may carry keys this one does not know: they are skipped)
     parts = ['bag'] if tree else []
+    model_sensors = read_model_sensors(model_sensors)
     if model_sensors:
         given = MeasurementChain.from_mapping(model_sensors, field='sensors')   # the user's file: strict
         for node, values in model_sensors.items():

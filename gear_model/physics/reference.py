@@ -1,6 +1,6 @@
 """Reference solution of the same equations with scipy ``solve_ivp`` (verification only).
 
-:func:`reference_simulate` integrates Eq. 25 (docs in :mod:`gear_model.dynamics`)
+:func:`reference_simulate` integrates Eq. 25 (docs in :mod:`gear_model.physics.dynamics`)
 with an adaptive Runge-Kutta method (DOP853 by default, ``rtol=1e-9``) and an
 independent, plain-Python right-hand side written from the PlantSpec (it shares
 no code with the numba kernel, so it checks the kernel's equations as well as
@@ -15,7 +15,7 @@ seeing it, and every output sample is a step end (``t_eval`` at the samples,
 inputs held over each sample as in the kernel). Event location is not used: the
 discontinuities are in theta1, known only through the solution, and with
 rtol 1e-9 the error-controlled step rejection resolves them to below 1e-12 s.
-Only constant inputs (the :func:`gear_model.dynamics.simulate` steady-rolling
+Only constant inputs (the :func:`gear_model.physics.dynamics.simulate` steady-rolling
 case) are supported.
 """
 from __future__ import annotations
@@ -27,9 +27,9 @@ from scipy.integrate import solve_ivp
 
 from numba import njit
 
-from gear_model.dynamics import (BRAKE_SPEED_SCALE_RAD_S, CHANNELS,
-                                 DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, FRICTION_REGULARISATION_M_S, SimulationResult,
-                                 _deriv, pack_spec, static_rolling_state)
+from gear_model.physics.dynamics import (BRAKE_SPEED_SCALE_RAD_S, CHANNELS,
+                                         DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, FRICTION_REGULARISATION_M_S, SimulationResult,
+                                         _deriv, pack_spec, static_rolling_state)
 
 __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
 
@@ -188,7 +188,7 @@ def reference_simulate(model, duration_s, pinion_speed_rpm, input_torque_nm, sam
                        rtol=1e-9, atol=None, method='DOP853',
                        speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
                        initial_pinion_angle_rad=0.0, max_step=None, compiled_rhs=False):
-    """The :func:`gear_model.dynamics.simulate` steady-rolling case with ``solve_ivp``.
+    """The :func:`gear_model.physics.dynamics.simulate` steady-rolling case with ``solve_ivp``.
 
     Same initial state, inputs and output channels as ``simulate``.
 

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from gear_model.materials import operating_temperature
-from gear_model.parameters import ParameterError
+from gear_model.physics.materials import operating_temperature
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['OfflineMeshing', 'koffi_delta_s_fraction', 'contact_extensions_m',
            'premature_contact_wheel_angle_rad', 'extended_contact_pinion_angle_rad',

@@ -8,13 +8,13 @@ record what the model predicts.
   far below the shaft orders (``REFERENCE_BAND_WHEEL_ORDERS`` of the wheel
   frequency, so no measured vibration leaks into the prediction), through a
   speed loop with integral action on the angle error
-  (:class:`gear_model.dynamics.PlantStepper` with ``angle_lock``). Whatever the
+  (:class:`gear_model.physics.dynamics.PlantStepper` with ``angle_lock``). Whatever the
   torque balance (friction the model lacks, a torque meter's offset or span
   error) the replayed angle stays on the encoder angle: no drift of the mesh
   phase. :attr:`Replay.angle_error_rms_rad` says how well it held
   (``ANGLE_LOCK_LIMIT_RAD``, 1 % of a mesh pitch).
 * **Torques**: the measured torques corrected by the measurement chain
-  (``(T_meas - offset) / gain``, :class:`gear_model.chain.MeasurementChain`),
+  (``(T_meas - offset) / gain``, :class:`gear_model.bench.chain.MeasurementChain`),
   low-passed like the reference: the input torque is the loop's
   feed-forward, the output torque the wheel load.
 * **Start**: in steady rolling (static equilibrium) at the measured angle, a
@@ -24,16 +24,16 @@ The replay returns the model's exact shaft angles, DTE and mesh
 acceleration: no sensor noise or quantization is added (noise cannot be
 predicted; the comparison's floor accounts for the measured noise) and the
 accelerometer path is applied in the order domain by the comparison
-(:mod:`gear_model.signature`).
+(:mod:`gear_model.analysis.signature`).
 """
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from gear_model import analysis as an
-from gear_model.dynamics import CHANNELS, PlantStepper
-from gear_model.geometry import GearGeometry
+from gear_model.analysis import signals as an
+from gear_model.physics.dynamics import CHANNELS, PlantStepper
+from gear_model.physics.geometry import GearGeometry
 
 __all__ = ['Replay', 'replay', 'measured_loss_torque_nm', 'angle_lock_words', 'REFERENCE_BAND_WHEEL_ORDERS',
            'ANGLE_LOCK_LIMIT_RAD', 'PREROLL_S']
@@ -113,9 +113,9 @@ def replay(model, measurement, segment, chain, refinement=1):
     Parameters
     ----------
     model : GearPairModel
-    measurement : gear_model.measurement.Measurement
-    segment : gear_model.measurement.Segment
-    chain : gear_model.chain.MeasurementChain
+    measurement : gear_model.analysis.measurement.Measurement
+    segment : gear_model.analysis.measurement.Segment
+    chain : gear_model.bench.chain.MeasurementChain
         Torque-meter offsets and spans applied to the measured torques.
     refinement : int
         RK4 steps per sample x this (>1: to measure the integrator's own error).

@@ -2,13 +2,13 @@
 
 A model is immutable. ``build_spec(input_torque_nm, pinion_speed_rpm)`` builds
 (and caches) the :class:`PlantSpec` the dynamics kernel integrates: the tooth-pair
-stiffness table of :func:`gear_model.mesh.build_mesh_stiffness` (Eqs. 11-24),
+stiffness table of :func:`gear_model.physics.mesh.build_mesh_stiffness` (Eqs. 11-24),
 backlash (Eqs. 26, 29), mesh damping (Eq. 27), transmission-error terms and
 the extra terms of the effects of :mod:`gear_model.effects`.
 
 Examples
 --------
->>> from gear_model.model import GearPairModel
+>>> from gear_model.physics.model import GearPairModel
 >>> model = GearPairModel.from_yaml('config/models/paper.yaml')
 >>> runout = model.with_effect('pinion_runout', eccentricity_m=2e-5, phase_rad=0.3)
 >>> spec = runout.build_spec(input_torque_nm=5.0, pinion_speed_rpm=600.0)
@@ -24,10 +24,8 @@ import numpy as np
 import yaml
 
 from gear_model import effects as effects_registry
-from gear_model.chain import SENSOR_NODES, MeasurementChain
-from gear_model.sensors import node_parameters
-from gear_model.geometry import GearGeometry
-from gear_model.parameters import ParameterError, default_config_path, load_parameters
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.parameters import ParameterError, default_config_path, load_parameters
 
 __all__ = ['PlantSpec', 'TransmissionErrorTerm', 'EffectSurface', 'GearPairModel', 'PAIR_TABLE_POINTS',
            'TOOTH_WINDOW_RAMP', 'tooth_window']
@@ -428,11 +426,13 @@ class GearPairModel:
         The gear-pair YAML the parameters came from (written back by to_dict).
     overrides : dict, optional
         Dotted-path overrides already applied to ``params`` (kept for to_dict).
-    sensors : dict, optional
+    sensors : dict or str, optional
         The measurement chain ``{encoders|torque_meters|accelerometer: {parameter: value}}``
-        the model is compared through (:mod:`gear_model.chain`); None: the bag's.
+        the model is compared through, or the absolute path of a ROS params file that holds
+        it; None: the bag's. Carried, not read: the bench layer validates and reads it
+        (:func:`gear_model.bench.chain.read_model_sensors`).
     calibration : dict, optional
-        The record of the calibration that set the values (:mod:`gear_model.calibration`).
+        The record of the calibration that set the values (:mod:`gear_model.analysis.calibration`).
     """
 
     def __init__(self, params=None, effects=None, gear_pair_path=None, overrides=None, sensors=None,
@@ -446,9 +446,9 @@ class GearPairModel:
         self._effects = _resolve_effects(effects)
         self._gear_pair_path = gear_pair_path
         self._overrides = dict(overrides or {})
-        if sensors is not None:
-            MeasurementChain.from_mapping(sensors)           # validated; the keys given are kept
-            sensors = {node: dict(values or {}) for node, values in sensors.items()}
+        if isinstance(sensors, dict):
+            sensors = {node: dict(values or {}) if isinstance(values, dict) else values
+                       for node, values in sensors.items()}
         self.sensors = sensors
         self.calibration = None if calibration is None else dict(calibration)
         self.effect_files = tuple(os.path.abspath(f) for f in effect_files)
@@ -575,7 +575,9 @@ class GearPairModel:
         if files:
             tree['effect_files'] = [f if base_dir is None else os.path.relpath(f, base_dir) for f in files]
         tree['effects'] = {e.name: e.params for e in self._effects}
-        if self.sensors is not None:
+        if isinstance(self.sensors, str):
+            tree['sensors'] = self.sensors if base_dir is None else os.path.relpath(self.sensors, base_dir)
+        elif self.sensors is not None:
             tree['sensors'] = _plain(self.sensors)
         if self.calibration is not None:
             tree['calibration'] = _plain(self.calibration)
@@ -621,7 +623,7 @@ class GearPairModel:
         return spec
 
     def _build_spec(self, torque, speed):
-        from gear_model.mesh import build_mesh_stiffness
+        from gear_model.physics.mesh import build_mesh_stiffness
         switches = {cls.mesh_switch: False for cls in effects_registry.REGISTRY.values()
                     if cls.mesh_switch}
         for eff in self._effects:
@@ -701,7 +703,7 @@ def _effect_files(value, base_dir):
 
 
 def _sensors(value, base_dir):
-    """A model file's ``sensors``: a mapping, or a ROS params file read for the sensor nodes."""
+    """A model file's ``sensors``: a mapping, or a ROS params file (its absolute path: read by the bench layer)."""
     if value is None or isinstance(value, dict):
         return value
     if not isinstance(value, str):
@@ -711,12 +713,7 @@ def _sensors(value, base_dir):
     if not os.path.isfile(path):
         raise ParameterError('sensors', value, 'the path of an existing ROS params file relative to the model '
                              'file (no file at {})'.format(path))
-    return {node: {k: v for k, v in node_parameters(path, node).items() if k in _chain_keys(node)}
-            for node in SENSOR_NODES}
-
-
-def _chain_keys(node):
-    return MeasurementChain.from_mapping({}).node(node).keys()
+    return path
 
 
 def _positive(name, value, unit_hint):

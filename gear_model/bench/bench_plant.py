@@ -7,10 +7,10 @@ without ROS.
 """
 import numpy as np
 
-from gear_model.actuators import RPM_TO_RAD_S
-from gear_model.dynamics import (CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, STATE_KEYS, PlantStepper,
-                                 static_rolling_state)
-from gear_model.parameters import ParameterError
+from gear_model.bench.actuators import RPM_TO_RAD_S
+from gear_model.physics.dynamics import (CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, STATE_KEYS, PlantStepper,
+                                         static_rolling_state)
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['BenchPlant', 'MIN_OPERATING_TORQUE_NM', 'MIN_OPERATING_SPEED_RPM']
 
@@ -24,7 +24,7 @@ class BenchPlant:
 
     Parameters
     ----------
-    model : gear_model.model.GearPairModel
+    model : gear_model.physics.model.GearPairModel
     sample_rate_hz : int
     input_torque_nm, pinion_speed_rpm : float
         Operating point the stiffness (and thermal backlash) is first built for.
@@ -45,7 +45,7 @@ class BenchPlant:
         theta1 of the steady-rolling start (``at_rest=False``) [rad].
     drive_loop : str
         Where the drive's loop closes with a compliant input shaft
-        (:data:`gear_model.dynamics.DRIVE_LOOPS`).
+        (:data:`gear_model.physics.dynamics.DRIVE_LOOPS`).
     """
 
     def __init__(self, model, sample_rate_hz, input_torque_nm, pinion_speed_rpm, at_rest, window_s,

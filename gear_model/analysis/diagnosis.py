@@ -1,11 +1,11 @@
 """Which physical effect is the model missing? Hypotheses fitted with the nuisances, ranked by evidence.
 
-The last step, relative to a calibrated model (:mod:`gear_model.calibration`;
+The last step, relative to a calibrated model (:mod:`gear_model.analysis.calibration`;
 an uncalibrated model gets the documented priors and tolerances, and is
 told to calibrate when that is what the bag shows).
 
 1. **Comparison.** The bag against the model through its measurement chain
-   (:class:`gear_model.residual.Comparison`: mesh phase of the encoders'
+   (:class:`gear_model.analysis.residual.Comparison`: mesh phase of the encoders'
    zero and accelerometer gain profiled, floors measured, the model's
    tolerance from its calibration).
 2. **Null.** The model with its *nuisance* parameters fitted: what changes
@@ -39,13 +39,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gear_model import effects, residual_map
-from gear_model.calibration import (CHAIN_FORMS, NUISANCE, PARAMETERS, apply_values, chain_form_parameters,
-                                    free_parameters, settings_of)
-from gear_model.fitting import CachedResidual, FreeParameter, choose_forms, refine, sweep
-from gear_model.geometry import GearGeometry
-from gear_model.parameters import ParameterError
-from gear_model.residual import Comparison, family_chi2
+from gear_model import effects
+from gear_model.analysis import residual_map
+from gear_model.analysis.calibration import (CHAIN_FORMS, NUISANCE, PARAMETERS, apply_values, chain_form_parameters,
+                                             free_parameters, settings_of)
+from gear_model.analysis.fitting import CachedResidual, FreeParameter, choose_forms, refine, sweep
+from gear_model.physics.geometry import GearGeometry
+from gear_model.physics.parameters import ParameterError
+from gear_model.analysis.residual import Comparison, family_chi2
 
 __all__ = ['Hypothesis', 'Candidate', 'Diagnosis', 'diagnose', 'effect_hypotheses', 'recalibration_hypothesis',
            'signature_families', 'EVIDENCE_THRESHOLD', 'REFINED_HYPOTHESES', 'NUISANCE', 'FIT_WHEEL_REVOLUTIONS',
@@ -55,7 +56,7 @@ __all__ = ['Hypothesis', 'Candidate', 'Diagnosis', 'diagnose', 'effect_hypothese
 EVIDENCE_THRESHOLD = 10.0
 #: Hypotheses refined by least squares after the coarse sweep (the best by swept cost).
 REFINED_HYPOTHESES = 3
-#: Bench values a recalibration refits (the identifiable ones of gear_model.calibration).
+#: Bench values a recalibration refits (the identifiable ones of gear_model.analysis.calibration).
 RECALIBRATED = ('pom_modulus_scale', 'gear_pair.wheel.shaft_radius_m', 'gear_pair.pinion.moment_of_inertia_kg_m2',
                 'gear_pair.wheel.moment_of_inertia_kg_m2', 'gear_pair.damping_ratio')
 #: Wheel revolutions per condition used by the fits (ranking and errors use the whole bag).
@@ -447,7 +448,7 @@ def _raised(before, after, floors):
 
 
 def signature_families(effect_cls):
-    """Labels of the order families (:func:`gear_model.residual.family_chi2`) an effect's signature lies in.
+    """Labels of the order families (:func:`gear_model.analysis.residual.family_chi2`) an effect's signature lies in.
 
     ``('pinion_order', n)`` and ``('mesh_sideband', 'pinion', n)`` -> ``'pinion order n'`` (the family
     of the order and its sidebands), likewise for the wheel; ``('mesh_order', k)`` and a resonance
@@ -525,12 +526,12 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
 
     Parameters
     ----------
-    measurement : gear_model.measurement.Measurement
+    measurement : gear_model.analysis.measurement.Measurement
         What the bench recorded (never ground truth).
     model : GearPairModel
         The model (calibrated: its ``calibration`` section sets the tolerances, priors and the
         bench's discrepancy floor).
-    chain : gear_model.chain.MeasurementChain
+    chain : gear_model.bench.chain.MeasurementChain
     hypotheses : sequence of Hypothesis, optional
         Default: :func:`effect_hypotheses` and :func:`recalibration_hypothesis`.
     fit_wheel_revolutions : int

@@ -6,7 +6,7 @@ torque meter's zero are known only roughly: these ASSUMED values
 (config/gear_pair.yaml, config/bench.yaml, docs/assumptions.md) are fitted
 to a run of the healthy pair, each with a Gaussian prior over its documented
 range (:data:`PARAMETERS`), jointly, on the comparison of
-:mod:`gear_model.residual` (the mesh phase of the encoders' zero profiled).
+:mod:`gear_model.analysis.residual` (the mesh phase of the encoders' zero profiled).
 
 1. **Screening.** Each parameter's sensitivity at the prior centre (one
    replay each): a parameter whose data information is too small to shrink
@@ -14,7 +14,7 @@ range (:data:`PARAMETERS`), jointly, on the comparison of
    stays at its prior centre; the report names the run that would identify
    it (:attr:`CalibrationParameter.identified_by`).
 2. **Fit.** Bounded least squares of the others on the fit windows
-   (:func:`gear_model.fitting.refine`).
+   (:func:`gear_model.analysis.fitting.refine`).
 3. **Report.** On the whole bag: each estimate with its 1-sigma uncertainty
    (Gauss-Newton with the priors), the correlations, the residual against
    its floor per order family and the model's remaining relative error
@@ -29,10 +29,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gear_model.fitting import IDENTIFIED_SD_RATIO, CachedResidual, FreeParameter, refine
-from gear_model.parameters import ParameterError
-from gear_model.residual import (BLOCKS, TORQUE_KEYS, Comparison, discrepancy_floor, family_chi2)
-from gear_model.sensors import AccelerometerModel
+from gear_model.analysis.fitting import IDENTIFIED_SD_RATIO, CachedResidual, FreeParameter, refine
+from gear_model.physics.parameters import ParameterError
+from gear_model.analysis.residual import (BLOCKS, TORQUE_KEYS, Comparison, discrepancy_floor, family_chi2)
+from gear_model.bench.chain import read_model_sensors
+from gear_model.bench.sensors import AccelerometerModel
 
 __all__ = ['CalibrationParameter', 'PARAMETERS', 'Calibration', 'calibrate', 'apply_values', 'settings_of',
            'NUISANCE', 'CHAIN_FORMS', 'chain_form_parameters', 'open_chain_forms',
@@ -41,7 +42,7 @@ __all__ = ['CalibrationParameter', 'PARAMETERS', 'Calibration', 'calibrate', 'ap
 #: The model's relative uncertainty before any calibration: DTE, and acceleration (the mount's
 #: mode anywhere in 1.5-10 kHz changes the path's gain at 4 fm by up to ~30 %).
 #: The input torque: what a rigid-shaft model predicts of it above the drive's loop bandwidth is the
-#: low-passed drive torque only (gear_model.replay), so before a calibration has measured what the
+#: low-passed drive torque only (gear_model.analysis.replay), so before a calibration has measured what the
 #: bench's drive and meter leave there (its discrepancy floor) the measured torque is its own tolerance.
 DEFAULT_TOLERANCE = {'dte': 0.03, 'accel': 0.3, 'torque': 1.0}
 #: ... and while a calibration fits the chain (the path is then a parameter, not an uncertainty).
@@ -178,12 +179,12 @@ def open_chain_forms(model):
     cal = model.calibration or {}
     if 'forms' in cal:
         return tuple(k for k, v in (cal['forms'] or {}).items() if k in CHAIN_FORMS and not v.get('determined'))
-    sensors = model.sensors or {}
+    sensors = read_model_sensors(model.sensors) or {}
     return tuple(k for k in CHAIN_FORMS if k.split('.')[1] not in (sensors.get(k.split('.')[0]) or {}))
 
 
 def discrepancy_section(table):
-    """A :func:`gear_model.residual.discrepancy_floor` as model-file rows (families with a floor only)."""
+    """A :func:`gear_model.analysis.residual.discrepancy_floor` as model-file rows (families with a floor only)."""
     units = {'dte': 'm^2', 'accel': '(m/s^2)^2', 'torque': '(N m)^2'}
     return [{'signal': signal, 'shaft': shaft, 'family': int(f), 'variance': float(row['variance']),
              'spread': float(row['spread']), 'unit': units[signal]}
@@ -315,7 +316,7 @@ class Calibration:
     before, after : Evaluation
         The whole bag before and after.
     families : list of dict
-        Residual per order family after calibration (:func:`gear_model.residual.family_chi2`).
+        Residual per order family after calibration (:func:`gear_model.analysis.residual.family_chi2`).
     tolerance : dict
         The calibrated model's remaining relative error {'dte', 'accel'}.
     torque_covariance : ndarray
@@ -323,7 +324,7 @@ class Calibration:
     accel_gain_sd : float
         Relative 1-sigma of the accelerometer path gain.
     healthy : bool
-        No order family above its floor after calibration (:func:`gear_model.residual.family_chi2`).
+        No order family above its floor after calibration (:func:`gear_model.analysis.residual.family_chi2`).
     words : list of str
     n_replays : int
     """
@@ -392,10 +393,10 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
 
     Parameters
     ----------
-    measurement : gear_model.measurement.Measurement
+    measurement : gear_model.analysis.measurement.Measurement
     model : GearPairModel
         The model to calibrate (its values are the prior centres).
-    chain : gear_model.chain.MeasurementChain
+    chain : gear_model.bench.chain.MeasurementChain
     parameters : sequence of CalibrationParameter
     max_nfev : int
         Least-squares iterations.

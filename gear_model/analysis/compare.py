@@ -1,7 +1,7 @@
 """Model vs measurement, per operating condition, in words and numbers.
 
 What ``gear-bench compare`` reports. The comparison itself is
-:class:`gear_model.residual.Comparison` (replay locked to the encoders,
+:class:`gear_model.analysis.residual.Comparison` (replay locked to the encoders,
 angle-domain signatures through the measurement chain, mesh phase and
 accelerometer gain profiled); this module turns its :class:`Evaluation`
 into figures per condition: the DTE RMS error, the maximum-DTE error in %
@@ -20,13 +20,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gear_model import analysis as an
-from gear_model.calibration import settings_of
-from gear_model.dynamics import static_rolling_state
-from gear_model.parameters import ParameterError, default_config_path
-from gear_model.replay import ANGLE_LOCK_LIMIT_RAD, angle_lock_words
-from gear_model.residual import Comparison
-from gear_model.signature import DTE_MESH_HARMONICS
+from gear_model.analysis import signals as an
+from gear_model.analysis.calibration import settings_of
+from gear_model.physics.dynamics import static_rolling_state
+from gear_model.physics.parameters import ParameterError, default_config_path
+from gear_model.analysis.replay import ANGLE_LOCK_LIMIT_RAD, angle_lock_words
+from gear_model.analysis.residual import Comparison
+from gear_model.analysis.signature import DTE_MESH_HARMONICS
 
 __all__ = ['ConditionResult', 'CompareResult', 'compare', 'compare_history', 'default_model_path',
            'comparison_for', 'tsa_of_orders', 'rest_dte_m']
@@ -268,9 +268,9 @@ def compare(measurement, model, chain, segments=None, comparison=None):
 
     Parameters
     ----------
-    measurement : gear_model.measurement.Measurement
+    measurement : gear_model.analysis.measurement.Measurement
     model : GearPairModel
-    chain : gear_model.chain.MeasurementChain
+    chain : gear_model.bench.chain.MeasurementChain
     segments : list of Segment, optional
         Default: ``measurement.segments``.
     comparison : Comparison, optional

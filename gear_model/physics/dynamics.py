@@ -38,7 +38,7 @@ with ``theta_ref = integral of w_ref`` (the integral of the speed error is the
 angle error), critically damped with bandwidth ``speed_loop_bandwidth_hz``.
 It makes the model's shaft angle follow the reference at low frequency while
 the mesh dynamics above the loop bandwidth stay the model's own. With
-``angle_lock`` (a replay of measured data, :mod:`gear_model.replay`) the loop
+``angle_lock`` (a replay of measured data, :mod:`gear_model.analysis.replay`) the loop
 also integrates the angle error,
 ``T_drive = T_ff + I_eq (3 omega_c (w_ref - w) + 3 omega_c^2 e + omega_c^3 int e dt)``,
 ``e = theta_ref - theta`` (triple pole at omega_c), so a constant error of the
@@ -56,8 +56,8 @@ import math
 import numpy as np
 from numba import njit
 
-from gear_model.model import TOOTH_WINDOW_RAMP
-from gear_model.parameters import ParameterError
+from gear_model.physics.model import TOOTH_WINDOW_RAMP
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['CHANNELS', 'SimulationResult', 'PlantStepper', 'simulate', 'OMEGA_H_MAX',
            'BRAKE_SPEED_SCALE_RAD_S', 'FRICTION_REGULARISATION_M_S', 'DEFAULT_SPEED_LOOP_BANDWIDTH_HZ', 'STATE_KEYS',

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['thermal_backlash_change_m', 'thermal_backlash_increment_paper_m',
            'actual_backlash_m', 'dead_zone']

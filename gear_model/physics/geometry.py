@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gear_model.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError
 
 __all__ = ['GearGeometry', 'mesh_frequency_hz', 'shaft_frequencies_hz', 'involute',
            'half_tooth_angle_rad']
@@ -109,7 +109,7 @@ class GearGeometry:
 
     @classmethod
     def from_parameters(cls, p):
-        """Geometry of a :class:`~gear_model.parameters.GearPairParameters`.
+        """Geometry of a :class:`~gear_model.physics.parameters.GearPairParameters`.
 
         Raises
         ------
