@@ -10,7 +10,7 @@ import os
 
 import yaml
 
-from gear_bench.bag_reader import BagError, load_measurement
+from gear_bench.bags.reader import BagError, load_measurement
 from gear_model import effects
 from gear_model.bench.chain import MeasurementChain, read_model_sensors, resolve_chain
 from gear_model.analysis.compare import default_model_path

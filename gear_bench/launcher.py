@@ -30,11 +30,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
 import gear_bench
-from gear_bench.node_common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, SideNode
-from gear_bench import recording
+from gear_bench.node_support.common import TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, SideNode
+from gear_bench.bags import recording
 from gear_bench.nodes.analyzer import PLOT_METRICS
 from gear_bench.nodes import SUITE     # the bench nodes in start order (gear_pair last: it gates its start)
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS
 from gear_model import effects
 from gear_model.bench import blocks
 from gear_model.bench.actuators import (PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake, ServoDrive,
@@ -375,7 +375,7 @@ class Bench:
     def check(self):
         """Raise BenchError if a node has exited or another bench publishes on the namespace."""
         if self.sequencer is not None:
-            text = self._other_bench(self.sequencer.publisher_counts, self._own_publishers())
+            text = self._second_bench(self.sequencer.publisher_counts, self._own_publishers())
             if text:
                 raise BenchError(text + ('; the bag %s may hold its blocks: delete it' % self.record
                                          if self.record and 'recorder' in self.processes else ''))
@@ -397,7 +397,7 @@ class Bench:
             self.sequencer = Sequencer(self.namespace, self.scenario, self.duration_s, self.lockstep,
                                        self.setpoints == 'topic', self._block_period_ns(),
                                        predictor_namespace=self.predictor_namespace if self.predictor else None)
-            self._refuse_other_bench()
+            self._refuse_second_bench()
             if self.record:
                 self._spawn('recorder')
                 self._wait_until(lambda: recording.read_sidecar(self.record) is not None, 'recorder started')
@@ -420,7 +420,7 @@ class Bench:
             raise
         return self
 
-    def _other_bench(self, counts, own):
+    def _second_bench(self, counts, own):
         """BenchError text if ``counts`` shows publishers beyond this bench's ``own`` ones, else None."""
         extra = {t: n - own.get(t, 0) for t, n in counts.items() if n > own.get(t, 0)}
         if not extra:
@@ -435,11 +435,11 @@ class Bench:
         """Publishers of the identity topics among this bench's started nodes."""
         return {t: int(node in self.processes) for t, node in BENCH_IDENTITY_TOPICS}
 
-    def _refuse_other_bench(self):
+    def _refuse_second_bench(self):
         """BenchError if another bench already publishes on the namespace (looked for for a while)."""
         deadline = time.monotonic() + OTHER_BENCH_DISCOVERY_S
         while True:
-            text = self._other_bench(self.sequencer.count_publishers(), {})
+            text = self._second_bench(self.sequencer.count_publishers(), {})
             if text:
                 raise BenchError(text)
             if time.monotonic() > deadline:

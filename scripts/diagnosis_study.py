@@ -4,8 +4,8 @@ Usage: ``python scripts/diagnosis_study.py OUT_DIR SEEDS`` (SEEDS: comma-separat
 e.g. ``11,12,13,14,15,16``), after ``source scripts/env.sh``.
 
 For each seed a bench is drawn away from config/models/paper.yaml
-(:func:`gear_bench.other_bench.draw_bench`), its values and its *forms*
-(:data:`gear_bench.other_bench.FORMS`: what the accelerometer responds to, the
+(:func:`gear_bench.synthetic.drawn_bench.draw_bench`), its values and its *forms*
+(:data:`gear_bench.synthetic.drawn_bench.FORMS`: what the accelerometer responds to, the
 DAQ's sampling, whether a runout moves the contact, where a crack acts, where
 the drive loop closes); an odd seed runs one load (10 N m, 8 s), an even one two
 (5 then 10 N m, 4 s each), at 600 rpm or at the speed given with ``--rpm``. The
@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from gear_bench.bag_reader import load_measurement
-from gear_bench.other_bench import FORMS, REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
+from gear_bench.bags.reader import load_measurement
+from gear_bench.synthetic.drawn_bench import FORMS, REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
 from gear_model.analysis.calibration import calibrate
 from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import default_model_path

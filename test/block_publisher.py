@@ -16,8 +16,8 @@ import numpy as np
 import rclpy
 from std_msgs.msg import Float64MultiArray
 
-from gear_bench.node_common import BenchNode
-from gear_bench.ros_io import BLOCK_QOS, block_to_msg
+from gear_bench.node_support.common import BenchNode
+from gear_bench.node_support.ros_io import BLOCK_QOS, block_to_msg
 
 FS_HZ = 50_000
 TOPICS = {  # topic (relative to the namespace): (channels, samples per block)

@@ -13,8 +13,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
 
-from gear_bench.node_common import EXIT_PARAMETER_ERROR  # noqa: E402
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg  # noqa: E402
+from gear_bench.node_support.common import EXIT_PARAMETER_ERROR  # noqa: E402
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg  # noqa: E402
 from test_nodes import exited_cleanly  # noqa: E402
 
 FS, N = 50_000, 500

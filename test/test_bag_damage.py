@@ -7,10 +7,10 @@ import pytest
 from mcap.records import ChunkIndex
 from mcap.stream_reader import StreamReader
 
-from gear_bench import bag_reader
-from gear_bench.bag_reader import BagError, read_bag
+from gear_bench.bags import reader as bag_reader
+from gear_bench.bags.reader import BagError, read_bag
 from gear_bench.commands import bag_recover
-from gear_bench.synth_bag import write_block_bag
+from gear_bench.bags.synthesis import write_block_bag
 from gear_model.analysis.measurement import Measurement
 from test_bag_reader import N, streams
 

@@ -1,10 +1,10 @@
-"""gear_bench.bag_reader: exact sample times, and clear errors/warnings for bad bags."""
+"""gear_bench.bags.reader: exact sample times, and clear errors/warnings for bad bags."""
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from gear_bench.bag_reader import BagError, read_bag
-from gear_bench.synth_bag import write_block_bag
+from gear_bench.bags.reader import BagError, read_bag
+from gear_bench.bags.synthesis import write_block_bag
 
 FS = 50_000
 N = 500

@@ -1,7 +1,7 @@
 """Campaigns on dask.distributed (issue 12): a synthetic endurance test, real clusters, faults.
 
-The bags come from gear_bench.endurance: a bench drawn away from the model
-(other_bench), a healthy bag to calibrate on, then bags in which wheel
+The bags come from gear_bench.synthetic.endurance: a bench drawn away from the model
+(gear_bench.synthetic.drawn_bench), a healthy bag to calibrate on, then bags in which wheel
 tooth 11 cracks (stiffness loss 0.15 -> 0.45) while the POM modulus falls 6 %.
 The campaign never sees the answer key; the tests compare its table with it.
 """
@@ -15,7 +15,7 @@ import time
 import pandas as pd
 import pytest
 
-from gear_bench.browser import free_port
+from gear_bench.dashboard.browser import free_port
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 N_BAGS = 4

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from gear_bench.analysis_inputs import InputError, load_inputs
-from gear_bench.bag_reader import read_bag
-from gear_bench.synth_bag import synthesize_bag
+from gear_bench.bags.reader import read_bag
+from gear_bench.bags.synthesis import synthesize_bag
 from gear_model.bench.chain import MeasurementChain, resolve_chain
 from gear_model.analysis.compare import default_model_path
 from gear_model.physics.model import GearPairModel

@@ -1,4 +1,4 @@
-"""gear_model.analysis.compare on bags synthesized by the offline bench (gear_bench.synth_bag)."""
+"""gear_model.analysis.compare on bags synthesized by the offline bench (gear_bench.bags.synthesis)."""
 import json
 import re
 import subprocess
@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from gear_bench.bag_reader import load_measurement
-from gear_bench.synth_bag import synthesize_bag
+from gear_bench.bags.reader import load_measurement
+from gear_bench.bags.synthesis import synthesize_bag
 from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import compare as compare_with_chain, compare_history, default_model_path
 from gear_model.analysis.measurement import find_segments
@@ -180,8 +180,8 @@ def test_analysis_commands_check_their_outputs_and_window_before_any_work(runout
 
 
 def test_dropped_blocks_are_reported_and_no_condition_spans_them(model, tmp_path):
-    from gear_bench.bag_reader import read_bag
-    from gear_bench.synth_bag import write_block_bag
+    from gear_bench.bags.reader import read_bag
+    from gear_bench.bags.synthesis import write_block_bag
     synthesize_bag(tmp_path / 'full', model, [(600, 5.0, 4.0)], seed=6)
     bag = read_bag(tmp_path / 'full')
     lost = set(range(250, 253))      # 30 ms lost at t = 2.5 s on every DAQ topic
@@ -201,8 +201,8 @@ def test_dropped_blocks_are_reported_and_no_condition_spans_them(model, tmp_path
 
 
 def test_torque_meter_on_its_own_rate_is_interpolated_with_a_warning(model, tmp_path):
-    from gear_bench.bag_reader import read_bag
-    from gear_bench.synth_bag import write_block_bag
+    from gear_bench.bags.reader import read_bag
+    from gear_bench.bags.synthesis import write_block_bag
     synthesize_bag(tmp_path / 'full', model, [(600, 5.0, 3.0)], seed=7)
     bag = read_bag(tmp_path / 'full')
     streams = {}

@@ -22,9 +22,9 @@ import time
 import pytest
 import websockets
 
-from gear_bench.browser import Browser, chromium_path, free_port
-from gear_bench.dashboard_server import DashboardServer
-from gear_bench.dashboard_state import DashboardState
+from gear_bench.dashboard.browser import Browser, chromium_path, free_port
+from gear_bench.dashboard.server import DashboardServer
+from gear_bench.dashboard.state import DashboardState
 from processes import stop
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

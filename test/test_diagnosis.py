@@ -1,18 +1,18 @@
 """Calibrate -> diagnose on benches the model was not made from (issues 8 and 17).
 
-Every bag comes from :mod:`gear_bench.other_bench`: a bench whose ASSUMED
+Every bag comes from :mod:`gear_bench.synthetic.drawn_bench`: a bench whose ASSUMED
 values (shaft radii x0.7-1.3, inertias x0.7-1.3, backlash x0.5-2, damping,
 POM modulus) and sensor chain (accelerometer path gain x0.1-10 and mount
 mode 1.5-10 kHz, torque meters +-0.2 N m / +-2 %, drive loop 10-40 Hz, brake
 lags) are drawn away from the model's, and whose *forms* are drawn too
-(other_bench.FORMS: what the accelerometer responds to, point or averaged DAQ
+(drawn_bench.FORMS: what the accelerometer responds to, point or averaged DAQ
 sampling, runouts with or without contact shift, where a crack acts, where the
 drive loop closes), recorded by a DAQ-only recorder (no sensor parameters in
 the bag), from rest or in steady rolling with the encoders zeroed under load
 at a random shaft angle. The analysis starts from the
 paper model and the documented chain defaults, calibrates on a healthy run
 and diagnoses a faulty run of the same bench; it sees the bags through
-gear_bench.bag_reader only, never the draw.
+gear_bench.bags.reader only, never the draw.
 
 Phases and tooth indices are relative to where the encoders were zeroed:
 for a rolling start the test moves the truth into that frame with the
@@ -24,8 +24,8 @@ import os
 import numpy as np
 import pytest
 
-from gear_bench.bag_reader import load_measurement
-from gear_bench.other_bench import REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
+from gear_bench.bags.reader import load_measurement
+from gear_bench.synthetic.drawn_bench import REALISTIC_EFFECTS, draw_bench, in_encoder_frame, record
 from gear_model.analysis.calibration import calibrate
 from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import compare, default_model_path
@@ -242,8 +242,8 @@ def test_calibration_picks_the_accelerometer_form_where_the_bag_can_tell(respons
 _OVALITY_SCRIPT = r'''
 import json, sys
 import numpy as np
-from gear_bench.bag_reader import load_measurement
-from gear_bench.other_bench import draw_bench, record
+from gear_bench.bags.reader import load_measurement
+from gear_bench.synthetic.drawn_bench import draw_bench, record
 from gear_model import effects
 from gear_model.analysis.calibration import calibrate
 from gear_model.bench.chain import MeasurementChain

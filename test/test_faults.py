@@ -17,11 +17,11 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import Float64
 
-from gear_bench import recording
-from gear_bench.bag_reader import read_bag
+from gear_bench.bags import recording
+from gear_bench.bags.reader import read_bag
 from gear_bench.commands import bag_recover
 from gear_bench.launcher import SUITE
-from gear_bench.ros_io import DEFAULT_QOS
+from gear_bench.node_support.ros_io import DEFAULT_QOS
 from gear_model.bench.blocks import parse_sample_label
 from processes import stop
 from test_nodes import Collector, Procs, context, exited_cleanly, status_values  # noqa: F401 (context: a fixture)

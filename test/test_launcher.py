@@ -84,7 +84,7 @@ def test_bench_lockstep_topic_setpoints_clean_stop_and_every_block_recorded(tmp_
     1 s) and the pinion reaches 600 rpm; every node exits 0 on stop; the recorder (stopped last) has
     every block and every 50 Hz typed message; the predictor predicted every measured block."""
     import numpy as np
-    from gear_bench.bag_reader import read_bag
+    from gear_bench.bags.reader import read_bag
     bag = str(tmp_path / 'bag')
     with Bench(scenario='paper', duration_s=2.5, record=bag, speed_up='max', setpoints='topic',
                log_dir=str(tmp_path), predictor=os.path.join(REPO, 'config', 'models', 'paper.yaml')) as bench:
@@ -126,7 +126,7 @@ def test_bench_lockstep_topic_setpoints_clean_stop_and_every_block_recorded(tmp_
 
 
 def test_recording_problems_name_gaps_and_a_late_first_block(tmp_path):
-    from gear_bench import recording
+    from gear_bench.bags import recording
     bag = tmp_path / 'bag'
     bench = Bench(record=str(bag), nodes=['encoders', 'servo_drive'])
     bag.mkdir()
@@ -144,7 +144,7 @@ def test_gear_bench_up_duration_3_end_to_end(tmp_path):
                          cwd=REPO, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'stopped cleanly' in out.stdout
-    from gear_bench.bag_reader import read_bag
+    from gear_bench.bags.reader import read_bag
     data = read_bag(bag)
     enc = data.topics['/bench/daq/encoders']
     assert enc.time_ns[-1] - enc.time_ns[0] >= 2.5e9

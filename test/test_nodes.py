@@ -27,9 +27,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.node_common import (EXIT_PARAMETER_ERROR, TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode,
+from gear_bench.node_support.common import (EXIT_PARAMETER_ERROR, TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode,
                                     SideNode)
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.bench.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
 from gear_model.bench.bench_plant import BenchPlant
 from gear_model.physics.dynamics import CHANNELS
@@ -275,7 +275,7 @@ def test_malformed_ros_arguments_end_the_node_with_one_line_naming_them(ros_args
 # a node whose destroy_node blocks in C with the GIL held, as Fast DDS was seen to (PyDLL keeps the GIL)
 BLOCKED_TEARDOWN = """
 import ctypes, sys, threading
-from gear_bench.node_common import BenchNode, run_node
+from gear_bench.node_support.common import BenchNode, run_node
 class Blocked(BenchNode):
     def __init__(self):
         super().__init__('blocked')

@@ -12,7 +12,7 @@ import time
 import pytest
 import yaml
 
-from gear_bench import recording
+from gear_bench.bags import recording
 from test_nodes import EXIT_PARAMETER_ERROR, exited_cleanly
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

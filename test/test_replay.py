@@ -1,8 +1,8 @@
 """gear_model.analysis.replay: the replayed pinion stays on the encoder angle whatever the torque balance."""
 import pytest
 
-from gear_bench.bag_reader import load_measurement
-from gear_bench.synth_bag import synthesize_bag
+from gear_bench.bags.reader import load_measurement
+from gear_bench.bags.synthesis import synthesize_bag
 from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import default_model_path
 from gear_model.physics.model import GearPairModel

@@ -11,8 +11,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from gear_bench.bag_reader import load_measurement
-from gear_bench.synth_bag import synthesize_bag
+from gear_bench.bags.reader import load_measurement
+from gear_bench.bags.synthesis import synthesize_bag
 from gear_model.analysis.calibration import CALIBRATION_TOLERANCE
 from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import default_model_path

@@ -34,8 +34,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import Stores, get_typestore
 
-from gear_bench import recording
-from gear_bench.bag_reader import BLOCK_TYPE
+from gear_bench.bags import recording
+from gear_bench.bags.reader import BLOCK_TYPE
 from gear_model.bench import blocks
 
 

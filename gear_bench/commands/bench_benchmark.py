@@ -42,10 +42,10 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray
 
 import gear_bench
-from gear_bench.node_common import BenchNode, SideNode
-from gear_bench import recording
+from gear_bench.node_support.common import BenchNode, SideNode
+from gear_bench.bags import recording
 from gear_bench.launcher import BLOCK_TOPICS, Bench, BenchError
-from gear_bench.ros_io import BLOCK_QOS, block_to_msg
+from gear_bench.node_support.ros_io import BLOCK_QOS, block_to_msg
 from gear_model.bench import blocks
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -139,7 +139,7 @@ def _drops(bench):
 
 
 def _run(scenario, duration_s, speed_up, workdir, tag, dashboard=False):
-    from gear_bench.browser import Browser, free_port
+    from gear_bench.dashboard.browser import Browser, free_port
     port = free_port()
     bench = Bench(scenario=scenario, duration_s=duration_s, record=os.path.join(workdir, tag),
                   speed_up=speed_up, log_dir=os.path.join(workdir, tag + '_logs'),

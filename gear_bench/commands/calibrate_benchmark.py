@@ -25,8 +25,8 @@ def add_arguments(p):
 
 
 def run(args):
-    from gear_bench.bag_reader import load_measurement
-    from gear_bench.other_bench import draw_bench
+    from gear_bench.bags.reader import load_measurement
+    from gear_bench.synthetic.drawn_bench import draw_bench
     with tempfile.TemporaryDirectory() as tmp:
         model, healthy, _ = record_bags(tmp, args.duration, None)
         measurement = load_measurement(healthy)

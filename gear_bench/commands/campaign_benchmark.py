@@ -1,6 +1,6 @@
 """`gear-bench benchmark campaign [--bags 40]`: wall time of a campaign with 1 and with 2 workers.
 
-Writes the synthetic endurance bags (gear_bench/endurance.py, 2.5 s each),
+Writes the synthetic endurance bags (gear_bench/synthetic/endurance.py, 2.5 s each),
 calibrates once, then runs the same campaign twice on a LocalCluster, with 1
 and with 2 single-threaded workers (fresh result directories), side by side
 in one run: wall time, the ratio, the cluster's start-up, and the engine's
@@ -45,7 +45,7 @@ def _campaign(bags, model_path, out, workers):
 
 
 def run(args):
-    from gear_bench.endurance import write_endurance
+    from gear_bench.synthetic.endurance import write_endurance
     from gear_model.analysis.calibration import calibrate
     from gear_bench.analysis_inputs import load_inputs
     from gear_model.analysis.compare import default_model_path

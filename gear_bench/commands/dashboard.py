@@ -11,9 +11,9 @@ import signal
 import sys
 import threading
 
-from gear_bench.dashboard_replay import BagReplay, ReplayError
-from gear_bench.dashboard_server import DashboardServer
-from gear_bench.dashboard_state import DashboardState
+from gear_bench.dashboard.replay import BagReplay, ReplayError
+from gear_bench.dashboard.server import DashboardServer
+from gear_bench.dashboard.state import DashboardState
 
 
 def add_arguments(p):
@@ -63,7 +63,7 @@ def run(args):
     if args.bag:
         return _replay(args)
     from gear_bench.nodes.dashboard import DashboardNode
-    from gear_bench.node_common import run_node
+    from gear_bench.node_support.common import run_node
     ros_args = ['--ros-args', '-r', '__ns:=' + args.namespace, '-p', 'port:=%d' % args.port,
                 '-p', 'host:=%s' % args.host, '-p', 'allow_control:=%s' % ('true' if args.allow_control else 'false'),
                 '-p', 'update_rate_hz:=%r' % float(args.update_rate),

@@ -1,7 +1,7 @@
 """`gear-bench benchmark diagnose`: time a diagnosis of a 10 s two-load bag from another bench.
 
 Draws a bench away from the model's nominal values
-(:func:`gear_bench.other_bench.draw_bench`), records a healthy run and a
+(:func:`gear_bench.synthetic.drawn_bench.draw_bench`), records a healthy run and a
 run with a hidden pinion runout on it (5 and 10 N m at 600 rpm, 5 s each),
 calibrates the paper model on the healthy run (not timed) and times
 ``diagnose`` of the faulty run with every catalogue candidate and the
@@ -32,7 +32,7 @@ def add_arguments(p):
 
 def record_bags(directory, duration_s, effects):
     """(healthy bag, faulty bag, draw) of the benchmark's bench."""
-    from gear_bench.other_bench import draw_bench, record
+    from gear_bench.synthetic.drawn_bench import draw_bench, record
     model = GearPairModel.from_yaml(default_model_path())
     draw = draw_bench(model, BENCH_SEED, start='rolling')
     ops = [(600.0, 5.0, duration_s / 2), (600.0, 10.0, duration_s / 2)]
@@ -46,7 +46,7 @@ def record_bags(directory, duration_s, effects):
 
 
 def run(args):
-    from gear_bench.bag_reader import load_measurement
+    from gear_bench.bags.reader import load_measurement
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         model, healthy, faulty = record_bags(tmp, args.duration,

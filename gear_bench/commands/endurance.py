@@ -1,13 +1,13 @@
 """`gear-bench endurance OUT [--bags N] [--seed S]`: write the synthetic endurance test's bags.
 
 A healthy bag and N bags of a bench whose wheel tooth cracks while its POM
-softens (gear_bench/endurance.py); the truth in OUT/answer_key.json. Then:
+softens (gear_bench/synthetic/endurance.py); the truth in OUT/answer_key.json. Then:
 ``gear-bench campaign OUT/bag_* --calibrate-on OUT/healthy --out OUT/campaign``.
 """
 import os
 import sys
 
-from gear_bench.endurance import write_endurance
+from gear_bench.synthetic.endurance import write_endurance
 
 
 def add_arguments(p):

@@ -10,7 +10,7 @@ import sys
 
 from sensor_msgs.msg import Imu
 
-from gear_bench.node_common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
+from gear_bench.node_support.common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
 from gear_model.bench.sensors import AccelerometerModel
 
 PARAMETERS = (

@@ -46,9 +46,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from gear_bench.node_common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
+from gear_bench.node_support.common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node)
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.analysis.signals import dte_from_encoders
 from gear_model.analysis.streaming import StreamingAnalyzer
 from gear_model.physics.geometry import GearGeometry

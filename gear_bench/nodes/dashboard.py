@@ -6,8 +6,8 @@ Subscribes (relative to the namespace; measured topics only, never
 ``daq/torque``, ``drive/block``, ``brake/block``, ``drive/status``,
 ``brake/status``, ``gear_pair/status`` and, with ``predictor_namespace``,
 ``<predictor_namespace>/predicted``. Serves the page on
-``http://<host>:<port>/`` (:mod:`gear_bench.dashboard_server`; state:
-:class:`gear_bench.dashboard_state.DashboardState`). Read-only unless
+``http://<host>:<port>/`` (:mod:`gear_bench.dashboard.server`; state:
+:class:`gear_bench.dashboard.state.DashboardState`). Read-only unless
 ``allow_control``: then ``POST /api/control`` publishes ``drive/setpoint_rpm``
 or ``brake/setpoint_nm`` like any other publisher (the interlocks decide).
 """
@@ -16,11 +16,11 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.dashboard_server import CONTROL_KEYS, DashboardServer
-from gear_bench.dashboard_state import BLOCK_TOPICS, SPECTRUM_TOPICS, STATUS_TOPICS, DashboardState, feed
-from gear_bench.node_common import (BenchNode, NodeParameterError, ParamSpec, build_physics, declare_parameters,
+from gear_bench.dashboard.server import CONTROL_KEYS, DashboardServer
+from gear_bench.dashboard.state import BLOCK_TOPICS, SPECTRUM_TOPICS, STATUS_TOPICS, DashboardState, feed
+from gear_bench.node_support.common import (BenchNode, NodeParameterError, ParamSpec, build_physics, declare_parameters,
                                     resolve_config_path, run_node)
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS
 from gear_model.physics.parameters import load_parameters
 
 PARAMETERS = (

@@ -1,6 +1,6 @@
 """foxglove_bridge node: the bench topics over the Foxglove WebSocket protocol (foxglove-sdk).
 
-Subscribes to the dashboard's measured topics (gear_bench.dashboard_state;
+Subscribes to the dashboard's measured topics (gear_bench.dashboard.state;
 never ``truth/*``) and logs them as JSON channels that Foxglove's panels
 plot directly (topic names as on the bench, ``/bench/...``):
 
@@ -31,11 +31,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from foxglove.websocket import Capability
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.dashboard_server import CONTROL_KEYS
-from gear_bench.dashboard_state import (BLOCK_TOPICS, LEVELS, SPECTRUM_TOPICS, STATUS_TOPICS, parse_spectrum_label,
+from gear_bench.dashboard.server import CONTROL_KEYS
+from gear_bench.dashboard.state import (BLOCK_TOPICS, LEVELS, SPECTRUM_TOPICS, STATUS_TOPICS, parse_spectrum_label,
                                         spectrum_unit, status_fields)
-from gear_bench.node_common import BenchNode, NodeParameterError, ParamSpec, declare_parameters, run_node
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, msg_to_block
+from gear_bench.node_support.common import BenchNode, NodeParameterError, ParamSpec, declare_parameters, run_node
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, msg_to_block
 
 PARAMETERS = (
     ParamSpec('host', '127.0.0.1', 'address the Foxglove WebSocket server binds (127.0.0.1: this machine only)'),

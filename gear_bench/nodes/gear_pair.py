@@ -34,10 +34,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from gear_bench.node_common import (BenchNode, ERROR, OK, WARN, NodeParameterError, ParamSpec, build_physics,
+from gear_bench.node_support.common import (BenchNode, ERROR, OK, WARN, NodeParameterError, ParamSpec, build_physics,
                                     declare_parameters, diagnostic_array, resolve_config_path, run_node,
                                     time_msg)
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model import effects
 from gear_model.bench.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario, speed_reference_rad_s
 from gear_model.bench.bench_plant import BenchPlant

@@ -25,8 +25,8 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from gear_bench import recording
-from gear_bench.node_common import BenchNode, NodeParameterError, ParamSpec, declare_parameters, run_node
+from gear_bench.bags import recording
+from gear_bench.node_support.common import BenchNode, NodeParameterError, ParamSpec, declare_parameters, run_node
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _SEQ = re.compile(rb'\|seq=(\d+)')

@@ -20,9 +20,9 @@ import sys
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
-from gear_bench.node_common import (BenchNode, ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
+from gear_bench.node_support.common import (BenchNode, ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
                                     diagnostic_array, load_program, run_node)
-from gear_bench.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.bench.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
 
 _DEFAULTS = ServoDriveParameters()     # one set of defaults: the physics dataclass

@@ -11,7 +11,7 @@ import sys
 
 from geometry_msgs.msg import WrenchStamped
 
-from gear_bench.node_common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
+from gear_bench.node_support.common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
 from gear_model.bench.sensors import TorqueMeterModel
 
 PARAMETERS = (

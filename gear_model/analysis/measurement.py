@@ -181,7 +181,7 @@ class Measurement:
 
     @classmethod
     def from_bag(cls, bag, **segment_options):
-        """From :class:`gear_bench.bag_reader.BagData` (measured topics only).
+        """From :class:`gear_bench.bags.reader.BagData` (measured topics only).
 
         Torque and accelerometer samples are matched to the encoder samples by
         their exact times (one DAQ); a topic on another time base is

@@ -2,7 +2,7 @@
 
 The ``gear_pair`` node (plant and predictor mode) integrates exactly this, so
 an offline replay of a run's drive/brake commands reproduces ``truth/plant``
-bit for bit, and :mod:`gear_bench.synth_bag` produces the bench's numbers
+bit for bit, and :mod:`gear_bench.bags.synthesis` produces the bench's numbers
 without ROS.
 """
 import numpy as np

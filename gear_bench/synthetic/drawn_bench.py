@@ -4,7 +4,7 @@ A diagnosis proven only on bags made by the model that analyses them proves
 nothing (an inverse crime). :func:`draw_bench` draws a bench whose ASSUMED
 values and sensor chain lie anywhere in the ranges a real bench of this
 design may have (docs/diagnosis.md, "Other benches"); :func:`record` runs it
-offline (:func:`gear_bench.synth_bag.synthesize_bag`) with a hidden effect
+offline (:func:`gear_bench.bags.synthesis.synthesize_bag`) with a hidden effect
 and writes a bag. The diagnosis under test never sees the draw: it gets the
 bag, as from a real bench.
 
@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gear_bench.synth_bag import synthesize_bag
+from gear_bench.bags.synthesis import synthesize_bag
 
 __all__ = ['BenchDraw', 'REALISTIC_EFFECTS', 'FORMS', 'EFFECT_FORMS', 'draw_bench', 'in_encoder_frame', 'record']
 

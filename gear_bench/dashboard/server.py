@@ -3,7 +3,7 @@
 Standard library only (``http.server``); used by the live dashboard node and
 by the bag replay. Routes:
 
-* ``GET /`` the page, ``GET /static/<file>`` its assets (gear_bench/web/,
+* ``GET /`` the page, ``GET /static/<file>`` its assets (gear_bench/dashboard/web/,
   vendored uPlot: no CDN, works offline);
 * ``GET /api/state`` one snapshot (JSON), ``GET /api/stream`` the snapshots
   as Server-Sent Events at ``update_rate_hz``;
@@ -54,7 +54,7 @@ class DashboardServer:
 
     Parameters
     ----------
-    state : gear_bench.dashboard_state.DashboardState
+    state : gear_bench.dashboard.state.DashboardState
     host : str
         Address to bind (default 127.0.0.1: this machine only).
     port : int

@@ -1,7 +1,7 @@
 """A synthetic endurance test: a bag every few minutes of a bench whose wheel tooth cracks and whose POM softens.
 
 The campaign's proof (docs/campaign.md, test/test_campaign.py). On a bench
-drawn away from the model (:func:`gear_bench.other_bench.draw_bench`), one
+drawn away from the model (:func:`gear_bench.synthetic.drawn_bench.draw_bench`), one
 healthy bag to calibrate on, then ``n_bags`` bags, each ``interval_s`` of
 test time after the last: wheel tooth ``TOOTH`` loses stiffness linearly
 from ``loss_start`` to ``loss_end`` (a crack growing) while the POM modulus
@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from gear_bench.other_bench import draw_bench, record
+from gear_bench.synthetic.drawn_bench import draw_bench, record
 
 __all__ = ['write_endurance', 'TOOTH']
 

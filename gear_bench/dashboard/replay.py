@@ -1,6 +1,6 @@
 """Replay a bag into the dashboard: play, pause, seek (``gear-bench dashboard --bag BAG``).
 
-The bag's messages of the dashboard's topics (gear_bench.dashboard_state)
+The bag's messages of the dashboard's topics (gear_bench.dashboard.state)
 are fed to the same DashboardState as live, in the order they were
 received, paced at ``rate`` x bench time (the block's t0 or the status
 stamp; a spectrum takes the bench time of the message before it), so a
@@ -15,7 +15,7 @@ import time
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from gear_bench.dashboard_state import BLOCK_TOPICS, SPECTRUM_TOPICS, STATUS_TOPICS, feed
+from gear_bench.dashboard.state import BLOCK_TOPICS, SPECTRUM_TOPICS, STATUS_TOPICS, feed
 from gear_model.bench.blocks import parse_sample_label
 
 __all__ = ['BagReplay', 'ReplayError', 'PRELOAD_S']

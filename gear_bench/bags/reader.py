@@ -3,7 +3,7 @@
 Every sample's time comes from its block's labels (``t0_ns + k / fs_hz``,
 see :mod:`gear_model.bench.blocks`), never from the bag's receive time. The topic
 contract is docs/design.md; any producer that follows it can be read (the
-bench's recorder, ``ros2 bag record``, :mod:`gear_bench.synth_bag`).
+bench's recorder, ``ros2 bag record``, :mod:`gear_bench.bags.synthesis`).
 
 Problems are reported, never passed on as numbers: a missing measured topic,
 a wrong message type, a missing channel, malformed labels, NaN/inf samples,
@@ -15,7 +15,7 @@ unless ``include_truth=True``.
 
 Examples
 --------
->>> from gear_bench.bag_reader import read_bag          # doctest: +SKIP
+>>> from gear_bench.bags.reader import read_bag          # doctest: +SKIP
 >>> bag = read_bag('runs/bench_bag')                     # doctest: +SKIP
 >>> enc = bag.topics['/bench/daq/encoders']              # doctest: +SKIP
 >>> enc.time_ns[:2], enc.channel('pinion_angle')[:2]     # doctest: +SKIP
@@ -29,7 +29,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from gear_bench import recording
+from gear_bench.bags import recording
 from gear_model.bench import blocks
 from gear_model.bench import chain
 from gear_model.bench.actuators import DRIVE_BLOCK_CHANNELS
