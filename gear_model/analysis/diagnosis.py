@@ -702,7 +702,7 @@ class _Judge:
             'signature_above_floor': any(f['above_floor'] for f in null.families if f['family'] in labels),
             'nuisance_shift_sd': shifts,
             'raised': _raised(self.before, after, self.floors),
-            'remainder': [f for f in families if f['above_floor']][:4],
+            'remainder': _remainder(families, null.families, labels),
             'forms': {p.name: _form_value(p, fit.values[p.name]) for p in hypothesis.free + problem.forms
                       if p.kind == 'form'},
         }
@@ -735,6 +735,22 @@ class _Judge:
             eligible=False, n_replays=n_sweep, model=problem.build(hypothesis, values)[0],
             judged={'signature_families': list(_labels(hypothesis)),
                     'signature_share': _signature_share(hypothesis, self.null)})
+
+
+#: A family above the floor after a candidate belongs to the candidate's remainder (its form differs) when it
+#: is in its signature or the candidate removed at least this share of its excess; else it is another effect's.
+OWN_REMAINDER_SHARE = 0.5
+
+
+def _remainder(families, null_families, labels, most=4):
+    """Families still above the floor after a candidate, each marked ``own`` (the candidate's remainder: in its
+    signature, or mostly removed by it) or not (untouched by it: another effect's)."""
+    before = {f['family']: max(f['chi2'] - f['dof'], 0.0) for f in null_families}
+    out = []
+    for f in (f for f in families if f['above_floor']):
+        removed = 1.0 - max(f['chi2'] - f['dof'], 0.0) / before[f['family']] if before.get(f['family']) else 0.0
+        out.append(dict(f, own=f['family'] in labels or removed >= OWN_REMAINDER_SHARE))
+    return out[:most]
 
 
 def _labels(hypothesis):
@@ -857,12 +873,12 @@ def _remainder_words(candidate):
     labels = judged['signature_families']
     words = []
     explained = judged['signature_explained']
-    own_rest = [f for f in judged['remainder'] if f['family'] in labels]
-    other = [f for f in judged['remainder'] if f['family'] not in labels]
+    own_rest = [f for f in judged['remainder'] if f['own']]
+    other = [f for f in judged['remainder'] if not f['own']]
     form = False
     if explained < FULLY_EXPLAINED or own_rest:
         words.append('it explains %.0f %% of the excess in its signature (%s); %s' % (
-            100 * explained, ', '.join(labels), 'the rest stays at %s' % ', '.join(
+            100 * explained, ', '.join(labels), 'what it leaves stays at %s' % ', '.join(
                 '%s (z %.1f)' % (f['family'], f['z_score']) for f in own_rest) if own_rest else
             'the rest is below the floor'))
         form = True
@@ -874,9 +890,8 @@ def _remainder_words(candidate):
     if form:
         words.append('the bench\'s form of this effect differs from the model\'s (docs/effects.md, "Forms")')
     if other:
-        words.append('also above the floor, outside its signature: %s (another effect: add this one '
-                     '(--write) and diagnose again)' % ', '.join('%s (z %.1f)' % (f['family'], f['z_score'])
-                                                                for f in other))
+        words.append('also above the floor, untouched by it: %s (another effect: add this one (--write) and '
+                     'diagnose again)' % ', '.join('%s (z %.1f)' % (f['family'], f['z_score']) for f in other))
     return words
 
 
