@@ -95,6 +95,10 @@ def test_verdict_is_the_answer_keys(calibrated, name):
     entry = _key()['bags'][name]
     doc = _diagnose(_bag(name), model)
     verdict = doc['verdict']
+    # a fit that makes compare's DTE error worse is never the verdict, and says why
+    for c in doc['candidates']:
+        if c['refined'] and c['error_after']['dte_rms_m'] > 1.05 * c['error_before']['dte_rms_m']:
+            assert c['effect'] != verdict['effect'] and 'NOT a verdict' in c['evidence'], c
     if not entry['hidden_effects']:
         assert verdict['kind'] == 'no_missing_effect', verdict['text']
         return

@@ -996,6 +996,12 @@ def _why_not(candidate):
         reasons.append('its signature families are at their floor')
     elif j['signature_explained'] < MOST_EXPLAINED:
         reasons.append('it explains only %.0f %% of its signature\'s excess' % (100 * j['signature_explained']))
+    if j['raised'] and j['signature_explained'] < MOST_EXPLAINED:
+        # measured on bench D: a pinion runout fitted to a bag with a wheel runout leaks into the wheel
+        # TSA at orders 1-2 and shaves 1 % of its huge residual, where the floor is 30x lower than at
+        # pinion order 1: delta BIC > 0, and compare's DTE error up 34 %
+        reasons.append('it raises compare\'s %s error, shaving a residual outside its signature' % ' and '.join(
+            _ERROR_NAMES[k][0] for k in j['raised']))
     dragged = ['%s %.1f sd' % (k, v) for k, v in j['nuisance_shift_sd'].items() if v > NUISANCE_LIMIT_SD]
     if dragged:
         reasons.append('it drags the nuisances beyond %.0f sd of their priors (%s)' % (NUISANCE_LIMIT_SD,
