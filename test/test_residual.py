@@ -102,3 +102,29 @@ def test_an_excess_one_sensor_alone_sees_is_above_the_floor(comparison):
     added = _with_excess(evaluation, comparison, ('dte', 'pinion'), 0, 40.0 * sigma2, seed=2)
     row = next(f for f in family_chi2(added, comparison) if f['family'] == 'mesh harmonics')
     assert row['above_floor'] and row['sensor'] == 'dte', row
+
+
+def test_a_condition_whose_accelerometer_clipped_is_compared_without_its_acceleration(tmp_path):
+    # the DAQ's range at +-0.5 g: the plant's mesh acceleration clips on its peaks
+    bag = tmp_path / 'clipped'
+    synthesize_bag(bag, MODEL, [(600.0, 6.0, 2.5)], seed=4, start='rolling',
+                   sensor_parameters={'accelerometer': {'adc_range_v': 0.05}})
+    measurement = load_measurement(bag)
+    fraction, rails = measurement.accel_saturation(measurement.segments[0])
+    assert fraction > 1e-3 and rails == pytest.approx([-0.5 * 9.80665, 0.5 * 9.80665], rel=1e-3)
+    comparison = Comparison(measurement, MODEL, MeasurementChain.from_mapping(measurement.sensor_parameters),
+                            CALIBRATION_TOLERANCE, accel_gain_sd=0.0, torque_covariance=np.zeros((4, 4)))
+    warning = next(w for w in comparison.warnings if 'saturated' in w)
+    assert 'adc_range_v' in warning and 'sensitivity_v_per_g' in warning
+    evaluation = comparison.evaluate(MODEL)[0]
+    assert evaluation.dof_of(signal='accel') == 0 and evaluation.chi2_of(signal='accel') == 0.0
+    # the encoders still judge the model that made the bag: at its floor
+    assert evaluation.dof_of(signal='dte') > 0
+    assert evaluation.chi2_of(signal='dte') / evaluation.dof_of(signal='dte') < 2.0
+    assert evaluation.dof == evaluation.dof_of() < evaluation.vector.size   # left out, not counted
+
+
+def test_an_unclipped_accelerometer_is_compared(comparison):
+    assert comparison.measurement.accel_saturation(comparison.measurement.segments[0])[0] == 0.0
+    assert not any('saturated' in w for w in comparison.warnings)
+    assert comparison.evaluate(MODEL)[0].dof_of(signal='accel') > 0

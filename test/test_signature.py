@@ -29,7 +29,7 @@ def _angles(seconds, rpm=600.0):
 
 def _replay(t, theta1, theta2, dte, accel, torque):
     return Replay(time_s=t, sample_rate_hz=FS, pinion_angle_rad=theta1, wheel_angle_rad=theta2, dte_m=dte,
-                  dte_accel_m_s2=accel, deflection_accel_m_s2=accel, input_torque_nm=torque,
+                  dte_accel_m_s2=accel, deflection_accel_m_s2=accel, dte_accel_point_m_s2=accel, input_torque_nm=torque,
                   output_torque_nm=np.zeros_like(t), reference_angle_rad=theta1, gear_ratio=Z2 / Z1)
 
 

@@ -133,11 +133,17 @@ NUISANCE_MIN_SD = 0.03
 #: another flank temperature, another lubrication state of the POM), at least NUISANCE_MIN_SD.
 NUISANCE_WIDENING = 2.0
 #: The measurement chain's *forms*: choices, not values (what the accelerometer responds to).
-CHAIN_FORMS = {'accelerometer.response': tuple(AccelerometerModel.RESPONSES)}
+CHAIN_FORMS = {'accelerometer.response': tuple(AccelerometerModel.RESPONSES),
+               'accelerometer.sampling': AccelerometerModel.SAMPLINGS}
 #: Chi-square a form must win by before a calibration calls it determined (as a verdict's delta BIC).
 FORM_EVIDENCE = 10.0
+#: Points of the sweep of the accelerometer mount's mode over its range (log spaced; x2 damping values).
+MODE_SWEEP_POINTS = 17
 #: A family the calibration leaves above this multiple of its noise floor is named as possibly a fault.
 STRONG_DISCREPANCY = 10.0
+#: Why the accelerometer's path is not calibrated when it clipped in every condition of the bag.
+ACCEL_SATURATED = ('a run where the accelerometer does not clip (it is saturated in every condition of this bag: '
+                   'record with a lower sensitivity or a wider ADC range)')
 #: Accelerometer gain prior of an uncalibrated chain (relative sd: effectively free).
 UNCALIBRATED_ACCEL_GAIN_SD = 10.0
 #: Allowance for remounting the accelerometer between runs (relative sd of the path gain).
@@ -457,6 +463,10 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
                       before=before, after=after, families=families, tolerance=tolerance, torque_covariance=cov,
                       accel_gain_sd=float(gain_sd / gain), healthy=healthy, words=[], conditions=list(comparison.spans['full']),
                       n_replays=comparison.n_replays + judged.n_replays, discrepancy=discrepancy, forms=forms)
+    if not any(t.accel_used for t in comparison.residuals['full'].targets):
+        for e in estimates:
+            if e['key'].startswith('accelerometer.'):
+                e['identified_by'] = ACCEL_SATURATED
     cal.words = _words(cal, measurement) + list(comparison.warnings)
     return cal
 
@@ -466,6 +476,11 @@ def _fit(comparison, model, chain, fitted, max_nfev):
     first), then a Gauss-Newton step on the whole bag (the estimate, its uncertainty, correlations)."""
     residual = CachedResidual(residual_function(comparison, model, chain, 'window'), fitted)
     window_fit = refine(residual, _mode_start(residual, fitted), max_nfev=max_nfev)
+    # the mount mode swept again with the bench values fitted: from the prior centres a mode near the
+    # mesh harmonics can be missed (measured: 2.2 kHz fitted for a drawn 1.7 kHz, Q 8)
+    again = _mode_start(residual, fitted, window_fit.values)
+    if residual.total_cost(again) < window_fit.cost + window_fit.prior_cost - FORM_EVIDENCE:
+        window_fit = refine(residual, again, max_nfev=max_nfev)
     full = CachedResidual(residual_function(comparison, model, chain, 'full'), fitted)
     return refine(full, window_fit.values, max_nfev=2)
 
@@ -516,7 +531,9 @@ def _form_record(fits, best):
 _FORM_IDENTIFIED_BY = {
     'accelerometer.response': 'the choices differ only where the pair has a transmission error (a runout, a '
                               'profile error, the static TE); the diagnosis tries both and the first bag with a '
-                              'transmission error the diagnosis names determines it'}
+                              'transmission error the diagnosis names determines it',
+    'accelerometer.sampling': 'the choices differ where the acceleration has content near the DAQ rate to '
+                              'fold (a crack\'s sharp stiffness change, an impact); the diagnosis tries both'}
 
 
 def _screen(comparison, model, chain, free):
@@ -585,15 +602,15 @@ def _identified_by(key):
     return next(p.identified_by for p in PARAMETERS if p.key == key)
 
 
-def _mode_start(residual, fitted):
-    """Prior centres, with the accelerometer mount's mode swept first (no replay: the path is
-    applied to the replayed spectra), so that the fit does not start in a wrong valley."""
-    start = {p.name: p.prior_centre for p in fitted}
+def _mode_start(residual, fitted, values=None):
+    """``values`` (default: the prior centres) with the accelerometer mount's mode swept (no replay: the
+    path is applied to the replayed spectra), so that a fit does not start, or end, in a wrong valley."""
+    start = dict(values) if values is not None else {p.name: p.prior_centre for p in fitted}
     mode = next((p for p in fitted if p.name == 'accelerometer.loa_resonance_hz'), None)
     if mode is None:
         return start
     trials = []
-    for f in np.geomspace(max(mode.lower, 1000.0), mode.upper, 9):
+    for f in np.geomspace(max(mode.lower, 1000.0), mode.upper, MODE_SWEEP_POINTS):
         for zeta in (0.03, 0.1) if any(p.name == 'accelerometer.loa_damping_ratio' for p in fitted) else (None,):
             trial = dict(start, **{mode.name: float(f)})
             if zeta is not None:

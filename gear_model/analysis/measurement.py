@@ -14,7 +14,8 @@ import numpy as np
 from gear_model.analysis import signals as an
 from gear_model.physics.parameters import ParameterError
 
-__all__ = ['Segment', 'find_segments', 'Measurement', 'ENCODER_ZERO_AT_REST', 'ENCODER_ZERO_UNDER_LOAD']
+__all__ = ['Segment', 'find_segments', 'Measurement', 'ENCODER_ZERO_AT_REST', 'ENCODER_ZERO_UNDER_LOAD',
+           'rail_mask', 'RAIL_MIN_SAMPLES', 'SATURATION_LIMIT']
 
 #: The encoders were zeroed with the bench at rest and unloaded (this bench: flanks touching):
 #: the measured DTE is relative to the unloaded contact.
@@ -30,6 +31,13 @@ DRIFT_BAND_WHEEL_ORDERS = 0.3
 #: Below these the first 10 ms count as "at rest": input speed [rpm], torques [N m].
 _REST_SPEED_RPM = 1.0
 _REST_TORQUE_NM = 0.5
+#: Samples that must sit exactly on a channel's extreme value before it counts as a rail of the
+#: DAQ: a clipped channel repeats its full-scale code, a noisy unclipped one visits its extreme
+#: once or twice.
+RAIL_MIN_SAMPLES = 4
+#: Fraction of a span's accelerometer samples on the rails above which the span's acceleration
+#: is saturated (a clipped peak spreads its power over every order).
+SATURATION_LIMIT = 1e-4
 
 
 @dataclass(frozen=True)
@@ -123,6 +131,33 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
             continue
         out.append(Segment(float(start), float(stop), float(speed), float(tin), float(tout)))
     return out
+
+
+def rail_mask(values):
+    """The samples of ``values`` on a rail of the DAQ (clipped at its range).
+
+    A rail is the channel's maximum (or minimum) when at least
+    :data:`RAIL_MIN_SAMPLES` samples sit exactly on it, more than on the
+    nearest other value: a saturated ADC returns its full-scale code for every
+    clipped sample, while a channel that does not reach its range thins out
+    towards its extreme (a noise's tail; only a signal within a few codes of
+    the quantization step repeats its extreme code without clipping).
+
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> x = np.round(rng.normal(0.0, 30.0, 100_000) / 0.015) * 0.015
+    >>> int(rail_mask(x).sum()), int(rail_mask(np.clip(x, -90.0, 90.0)).sum())
+    (0, 292)
+    """
+    values = np.asarray(values, dtype=float)
+    mask = np.zeros(values.size, dtype=bool)
+    if values.size == 0:
+        return mask
+    levels, counts = np.unique(values, return_counts=True)
+    for end, inner in ((-1, -2), (0, 1)):
+        if counts[end] >= RAIL_MIN_SAMPLES and (levels.size < 2 or counts[end] > counts[inner]):
+            mask |= values == levels[end]
+    return mask
 
 
 def _counts_per_rev(counts, angle_rad):
@@ -239,6 +274,14 @@ class Measurement:
             m.warnings.append('no steady operating condition of >= 3 wheel revolutions found: '
                               'record longer at constant speed and load')
         return m
+
+    def accel_saturation(self, segment):
+        """``(fraction, rails)``: the fraction of ``segment``'s accelerometer samples on the DAQ's rails
+        (:func:`rail_mask`, the rails found over the whole recording) and the rail values [m/s^2]."""
+        on = rail_mask(self.accel_loa_m_s2)
+        sl = self.segment_slice(segment)
+        rails = sorted({float(v) for v in self.accel_loa_m_s2[on]})
+        return float(np.mean(on[sl])), rails
 
     @property
     def dte_mean_known(self):

@@ -67,6 +67,8 @@ class Replay:
         the accelerometer path is excited by (chain response ``relative_acceleration``).
     deflection_accel_m_s2 : ndarray
         Second derivative of the mesh deflection ``dte - e`` [m/s^2] (response ``mesh_deflection``).
+    dte_accel_point_m_s2 : ndarray
+        The mesh acceleration at the sample instant [m/s^2] (sampling ``point``).
     input_torque_nm, output_torque_nm : ndarray
         Model shaft torques [N m] (the torque in the input shaft at its meter, the brake's on the
         wheel). With a compliant input shaft (``input_shaft_compliance``) the input torque is the
@@ -86,6 +88,7 @@ class Replay:
     dte_m: np.ndarray
     dte_accel_m_s2: np.ndarray
     deflection_accel_m_s2: np.ndarray
+    dte_accel_point_m_s2: np.ndarray
     input_torque_nm: np.ndarray
     output_torque_nm: np.ndarray
     reference_angle_rad: np.ndarray
@@ -155,6 +158,7 @@ def replay(model, measurement, segment, chain, refinement=1):
                  pinion_angle_rad=plant[:, _COL['pinion_angle']], wheel_angle_rad=plant[:, _COL['wheel_angle']],
                  dte_m=plant[:, _COL['dte']], dte_accel_m_s2=plant[:, _COL['dte_accel']],
                  deflection_accel_m_s2=plant[:, _COL['deflection_accel']],
+                 dte_accel_point_m_s2=plant[:, _COL['dte_accel_point']],
                  input_torque_nm=shaft_torque, output_torque_nm=plant[:, _COL['output_torque']],
                  reference_angle_rad=theta_ref[pre:], gear_ratio=g.z2 / g.z1)
     return out

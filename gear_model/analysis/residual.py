@@ -40,6 +40,12 @@ vector. A torque-balance entry per condition adds
 ``(L_measured - L_model) / sigma_T``, ``L`` the input torque minus the output
 torque referred to the input (friction loss). When the model is right,
 ``sum(r^2)`` is a chi-square with ``dof = len(r)`` degrees of freedom.
+
+A condition whose accelerometer clipped (samples on the DAQ's rails,
+:func:`gear_model.analysis.measurement.rail_mask`) is compared on its DTE and
+torque alone: a clipped peak spreads its power over every order, which no
+model value explains (its acceleration entries weigh 0 and count no degrees
+of freedom).
 """
 import copy
 import math
@@ -50,6 +56,7 @@ from scipy.optimize import minimize_scalar
 
 from gear_model.physics.geometry import GearGeometry
 from gear_model.physics.parameters import ParameterError
+from gear_model.analysis.measurement import SATURATION_LIMIT
 from gear_model.analysis.replay import replay
 from gear_model.analysis.signature import (BLOCKS, integration_floor, measured_signature, model_signature, noise_floor,
                                            quantization_floor)
@@ -79,6 +86,10 @@ class ConditionTarget:
         Means of the measured (raw) torque channels over the span [N m].
     torque_sd_nm : float
         Standard deviation of the loss torque from the torque meters' calibration [N m].
+    accel_saturation : float
+        Fraction of the condition's accelerometer samples on the DAQ's rails; above
+        :data:`gear_model.analysis.measurement.SATURATION_LIMIT` its acceleration is
+        not compared (``accel_used``).
     """
 
     segment: object
@@ -87,6 +98,12 @@ class ConditionTarget:
     input_torque_nm: float
     output_torque_nm: float
     torque_sd_nm: float
+    accel_saturation: float = 0.0
+
+    @property
+    def accel_used(self):
+        """False when the accelerometer clipped in this condition (its spectra are left out)."""
+        return self.accel_saturation <= SATURATION_LIMIT
 
     def loss_torque_nm(self, chain, z1, z2):
         """Measured loss: chain-corrected input torque minus output torque x z1/z2 [N m]."""
@@ -205,6 +222,8 @@ class Residual:
                     floor = floor + self._folded(t) * np.abs(t.measured.spectra[signal, shaft]) ** 2
                 # 2 / sigma^2: the real and the imaginary part each have variance sigma^2 / 2
                 weight[signal, shaft] = 2.0 / (t.noise[signal, shaft] + (self.tolerance[signal] * p0) ** 2 + floor)
+                if signal == 'accel' and not t.accel_used:
+                    weight[signal, shaft] = np.zeros_like(weight[signal, shaft])
             self.weights.append(weight)
             self._orders.append(t.measured.orders)
         self._z_ratio = z1 / z2
@@ -315,16 +334,18 @@ class Residual:
             vec = np.concatenate([white.real, white.imag])
             parts.append(vec)
             chi2_blocks[i, signal, shaft] = float(vec @ vec)
-            dof_blocks[i, signal, shaft] = vec.size
+            dof_blocks[i, signal, shaft] = 2 * int(np.count_nonzero(w))
         for i, (t, loss) in enumerate(zip(self.targets, losses)):
             r = (t.loss_torque_nm(chain, self.geometry.z1, self.geometry.z2) - loss) / t.torque_sd_nm
             parts.append(np.array([r]))
             chi2_blocks[i, 'torque', ''] = r * r
             dof_blocks[i, 'torque', ''] = 1
+        dof = sum(dof_blocks.values())
         if self.accel_gain_sd > 0.0:
             parts.append(np.array([(a - 1.0) / self.accel_gain_sd]))
+            dof += 1
         vector = np.concatenate(parts)
-        out = Evaluation(vector=vector, chi2=float(vector @ vector), dof=int(vector.size), chi2_blocks=chi2_blocks,
+        out = Evaluation(vector=vector, chi2=float(vector @ vector), dof=int(dof), chi2_blocks=chi2_blocks,
                          mesh_phase_rad=s, accel_gain_scale=float(a), accel_gain_scale_sd=float(a_sd),
                          aligned=tuple(aligned),
                          residual=tuple(residual), loss_torque_nm=tuple(float(v) for v in losses),
@@ -408,7 +429,15 @@ class Comparison:
         if not segments:
             raise ParameterError('bag segments', len(measurement.segments), 'a condition whose DTE mean is '
                                  'steady for >= 3 wheel revolutions (%s)' % '; '.join(self.warnings))
-        for seg in segments:
+        for index, seg in enumerate(segments):
+            saturation, rails = measurement.accel_saturation(seg)
+            if saturation > SATURATION_LIMIT:
+                self.warnings.append(
+                    'condition %d (%s): the accelerometer is saturated, %.2f %% of its samples sit '
+                    'on the DAQ rails (%s m/s^2); its acceleration is left out of the comparison (fix: a lower '
+                    'accelerometer sensitivity, sensitivity_v_per_g, or a wider ADC range, adc_range_v)'
+                    % (index, seg.label, 100.0 * saturation,
+                       ', '.join('%+.1f' % v for v in rails)))
             window = _window_of(seg, window_wheel_revolutions, g.z1, g.z2)
             full_sig = measured_signature(measurement, measurement.segment_slice(seg), g)
             noise = noise_floor(measurement, seg, g, full_sig)
@@ -426,7 +455,7 @@ class Comparison:
                 sl = measurement.segment_slice(part)
                 t_in, t_out = float(np.mean(measurement.input_torque_nm[sl])), float(np.mean(measurement.output_torque_nm[sl]))
                 sd = loss_torque_sd_nm(chain, self.torque_covariance, t_in, t_out, g.z1, g.z2)
-                targets[span].append(ConditionTarget(part, sig, variance, t_in, t_out, sd))
+                targets[span].append(ConditionTarget(part, sig, variance, t_in, t_out, sd, saturation))
                 self.spans[span].append(part)
         self.noise_method = noise.method
         self._all_targets = targets
@@ -568,13 +597,18 @@ def order_terms(evaluation, comparison, span='full'):
             chi = {s: np.abs(evaluation.residual[i][s, shaft]) ** 2 * residual.weights[i][s, shaft]
                    for s in ('dte', 'accel', 'torque')}
             dte_var = 2.0 / residual.weights[i]['dte', shaft]
-            accel_var = 2.0 / residual.weights[i]['accel', shaft] / (path * omega ** 2) ** 2
+            accel_var = _variance(residual.weights[i]['accel', shaft]) / (path * omega ** 2) ** 2
             best_is_accel = accel_var < dte_var
             chi['best'] = np.where(best_is_accel, chi['accel'], chi['dte'])
             var = np.where(best_is_accel, accel_var, dte_var)
             rows.append({'index': i, 'shaft': shaft, 'orders': orders, 'chi2': chi, 'best_is_accel': best_is_accel,
                          'power_dte_m2': chi['best'] * var / 2.0, 'noise_dte_m2': var})
     return rows
+
+
+def _variance(weight):
+    """``2 / weight``, infinite where a block is not compared (weight 0: a saturated accelerometer)."""
+    return np.divide(2.0, weight, out=np.full(np.shape(weight), np.inf), where=np.asarray(weight) > 0.0)
 
 
 def family_chi2(evaluation, comparison, span='full'):
@@ -673,8 +707,11 @@ def discrepancy_floor(evaluation, comparison, span='full'):
         z = g.z1 if shaft == 'pinion' else g.z2
         orders = np.asarray(residual.targets[0].measured.orders[shaft])
         families = np.array([order_family(n, z) for n in orders])
+        used = [i for i, t in enumerate(residual.targets) if signal != 'accel' or t.accel_used]
+        if not used:
+            continue
         excess, variance = [], []
-        for i in range(len(residual.targets)):
+        for i in used:
             var = 2.0 / residual.weights[i][signal, shaft]
             excess.append(np.abs(evaluation.residual[i][signal, shaft]) ** 2 - var)
             variance.append(var)

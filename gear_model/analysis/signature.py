@@ -89,11 +89,12 @@ def _orders(z, keep_mesh):
     return n if keep_mesh else n[n % z != 0]
 
 
-def _signature(dte, accel, torque, z1, z2, deflection=None):
+def _signature(dte, accel, torque, z1, z2, accel_forms=None):
+    """Signature of the TSAs; ``accel_forms`` {spectra key: ShaftTsa}: a model's acceleration in the
+    accelerometer's other forms (:func:`model_signature`)."""
     orders = {'pinion': _orders(z1, True), 'wheel': _orders(z2, False)}
     spectra = {}
-    for signal, tsa in (('dte', dte), ('accel', accel), ('torque', torque)) + (
-            (('accel_deflection', deflection),) if deflection else ()):
+    for signal, tsa in (('dte', dte), ('accel', accel), ('torque', torque)) + tuple((accel_forms or {}).items()):
         for shaft in ('pinion', 'wheel'):
             c = an.order_spectrum(getattr(tsa, shaft).mean)[1]
             spectra[signal, shaft] = c[orders[shaft]]
@@ -114,21 +115,29 @@ def measured_signature(measurement, sl, geometry):
 def model_signature(replay, geometry, part=slice(None)):
     """:class:`Signature` of a model replay (exact angles; acceleration before the sensor path).
 
-    Its spectra also hold ``('accel_deflection', shaft)``: the mesh deflection's
-    acceleration, what an accelerometer of response ``mesh_deflection`` sees
-    (:data:`gear_model.bench.sensors.AccelerometerModel.RESPONSES`); when the model has
-    no transmission error it is the acceleration itself (no extra average).
+    Its spectra also hold the acceleration in the accelerometer's other forms
+    (:meth:`gear_model.bench.chain.MeasurementChain.accel_source`): ``accel_deflection``
+    (the mesh deflection's, response ``mesh_deflection``), ``accel_point`` (sampled at the
+    instant, sampling ``point``: what the model's own high harmonics fold onto) and
+    ``accel_deflection_point``; a form that equals another (no transmission error) is
+    not averaged again.
     """
     r = replay
-    signals = [r.dte_m[part], r.dte_accel_m_s2[part], r.input_torque_nm[part]]
-    same = r.deflection_accel_m_s2 is r.dte_accel_m_s2 or np.array_equal(r.deflection_accel_m_s2[part],
-                                                                         r.dte_accel_m_s2[part])
-    if not same:
-        signals.append(r.deflection_accel_m_s2[part])
+    mean, deflection, point = (r.dte_accel_m_s2[part], r.deflection_accel_m_s2[part],
+                               r.dte_accel_point_m_s2[part])
+    has_te = not np.array_equal(deflection, mean)
+    forms = {'accel_point': point}
+    if has_te:
+        forms.update(accel_deflection=deflection, accel_deflection_point=deflection + point - mean)
+    names = list(forms)
     tsas = an.shaft_tsas(r.time_s[part], r.pinion_angle_rad[part], r.wheel_angle_rad[part],
-                         signals, r.sample_rate_hz, geometry.z1, geometry.z2,
-                         max_mesh_harmonic=DTE_MESH_HARMONICS, counts_per_rev=None)
-    return _signature(tsas[0], tsas[1], tsas[2], geometry.z1, geometry.z2, tsas[1] if same else tsas[3])
+                         [r.dte_m[part], mean, r.input_torque_nm[part]] + [forms[n] for n in names],
+                         r.sample_rate_hz, geometry.z1, geometry.z2, max_mesh_harmonic=DTE_MESH_HARMONICS,
+                         counts_per_rev=None)
+    accel_forms = dict(zip(names, tsas[3:]))
+    if not has_te:
+        accel_forms.update(accel_deflection=tsas[1], accel_deflection_point=accel_forms['accel_point'])
+    return _signature(tsas[0], tsas[1], tsas[2], geometry.z1, geometry.z2, accel_forms)
 
 
 def shifted_tsa_mean(tsa_mean, angle_rad):

@@ -178,9 +178,13 @@ class MeasurementChain:
 
     @property
     def accel_source(self):
-        """The model spectrum the accelerometer is compared with: ``'accel'`` (the relative
-        acceleration dte'') or ``'accel_deflection'`` (the mesh deflection's, response ``mesh_deflection``)."""
-        return 'accel_deflection' if self.node('accelerometer')['response'] == 'mesh_deflection' else 'accel'
+        """The model spectrum the accelerometer is compared with, by its forms: ``'accel'`` (the relative
+        acceleration dte'' averaged over +-1 sample), ``'accel_deflection'`` (the mesh deflection's,
+        response ``mesh_deflection``), each with ``_point`` when the DAQ samples the instant (sampling
+        ``point``)."""
+        a = self.node('accelerometer')
+        key = 'accel_deflection' if a['response'] == 'mesh_deflection' else 'accel'
+        return key + '_point' if a['sampling'] == 'point' else key
 
     def accel_response(self, frequency_hz, sample_rate_hz):
         """Complex gain of the line-of-action path at ``frequency_hz`` (measured / mesh acceleration).
