@@ -122,6 +122,9 @@ def analyse_bag(bag, model_path, effects_dirs=()):
                'damping_ratio_sd': None if best is None
                else best.nuisance_uncertainty.get('gear_pair.damping_ratio'),
                'warnings': ' | '.join(result.warnings)}
+        for tsa, values in cond.metrics['condition_indicators'].items():
+            for name, value in values.items():
+                out['ci.%s.%s' % (tsa, name)] = value
         if best is not None:
             out['best'] = best.name
             for k, v in best.parameters.items():
@@ -129,6 +132,28 @@ def analyse_bag(bag, model_path, effects_dirs=()):
                 out['best.%s.%s_sd' % (best.name, k)] = best.uncertainty.get(k)
         rows.append(_plain(out))
     return {'status': 'done', 'rows': rows, 'wall_s': time.monotonic() - started}
+
+
+#: The condition indicators the campaign trends (``ci.<tsa>.<indicator>`` columns; every indicator is in the table).
+TRENDED_INDICATORS = ('fm0', 'fm4', 'na4', 'sideband_index')
+
+
+def _campaign_na4(frame):
+    """NA4 of each bag's condition against the mean residual variance of that condition over the bags up to
+    it, in bag order (NA4's definition: runs 1..M); the columns hold each run's own NA4 until then."""
+    variances = [c for c in frame.columns if c.startswith('ci.') and c.endswith('.residual_variance')]
+    if not variances or 'condition' not in frame:
+        return frame
+    frame = frame.copy()
+    for _, rows in frame.sort_values('bag_index', kind='stable').groupby('condition', sort=False):
+        for var in variances:
+            na4 = var[:-len('residual_variance')] + 'na4'
+            own = rows[var].astype(float)
+            ok = own.notna()
+            reference = own[ok].cumsum() / np.arange(1, ok.sum() + 1)
+            frame.loc[reference.index, na4] = rows.loc[reference.index, na4].astype(float) * (
+                own[ok] / reference) ** 2
+    return frame
 
 
 def _plain(d):
@@ -232,7 +257,7 @@ class Campaign:
         known = [s for s in frame['_start'] if s is not None and not (isinstance(s, float) and math.isnan(s))]
         t0 = min(known) if known and len(known) == len(frame) else None
         frame['bag_time_s'] = [None if t0 is None else s - t0 for s in frame['_start']]
-        frame = frame.drop(columns=['_start'])
+        frame = _campaign_na4(frame.drop(columns=['_start']))
         for c in COLUMNS:
             if c not in frame:
                 frame[c] = None
@@ -255,6 +280,7 @@ class Campaign:
         columns = [c for c in frame.columns if c.startswith('best.') and not c.endswith('_sd')
                    and frame[c].notna().sum() >= 2 and not c.endswith('wheel_tooth')]
         columns += ['pom_modulus_scale', 'damping_ratio', 'dte_rms_error_m', 'residual_to_floor_ratio']
+        columns += [c for c in frame.columns if c.startswith('ci.') and c.rsplit('.', 1)[1] in TRENDED_INDICATORS]
         for col in columns:
             sub = done[done[col].notna()] if col in done else done.iloc[0:0]
             if len(sub) < 3:

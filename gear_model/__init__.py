@@ -8,8 +8,8 @@ physics/   the pair
     geometry         involute geometry, contact ratio (Eqs. 3-4)
     materials        E(T) of the POM, flash temperature (Eqs. 1-2)
     stiffness        potential-energy tooth-pair stiffness (Eqs. 11-22)
-    offline_meshing  extended and premature contact (Eqs. 5-10, 23-24)
-    backlash         design and thermal backlash (Eqs. 26, 29)
+    contact_extension  extended and premature contact of off-line meshing (Eqs. 5-10, 23-24)
+    clearance        design and thermal backlash, the dead zone (Eqs. 26, 29)
     mesh             the pair stiffness table of an operating point
     model            GearPairModel (model files) and the PlantSpec the kernel integrates
     dynamics         Eq. 25/27, fixed-step RK4 compiled with numba
@@ -24,6 +24,7 @@ bench/     the bench around it
     chain            the measurement chain an analysis compares through
 analysis/  what a bench recorded
     signals          DTE, TSA, order spectra (small pure functions)
+    condition_indicators  FM0, FM4, NA4, M6A, M8A, energy ratio, sidebands of a TSA
     streaming        the live analyzer (StreamingAnalyzer)
     measurement      a bag's channels, steady conditions, encoder zero
     replay           the model driven by the measurement, locked to the encoders

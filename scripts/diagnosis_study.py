@@ -1,7 +1,7 @@
 """Calibrate -> diagnose study on drawn benches (the table in docs/diagnosis.md).
 
-Usage: ``python scripts/diagnosis_study.py OUT_DIR SEEDS`` (SEEDS: comma-separated,
-e.g. ``11,12,13,14,15,16``), after ``source scripts/env.sh``.
+Usage: ``python scripts/diagnosis_study.py OUT_DIR SEEDS [--rpm RPM]`` (SEEDS:
+comma-separated, e.g. ``11,12,13,14,15,16``), after ``source scripts/env.sh``.
 
 For each seed a bench is drawn away from config/models/paper.yaml
 (:func:`gear_bench.synthetic.drawn_bench.draw_bench`), its values and its *forms*
@@ -15,8 +15,6 @@ recordings starting at rest or rolling in turn. It prints one line per case and
 a summary: verdicts right per case and per form, |fitted/true - 1| (phases in
 rad, in the encoders' frame) and |fitted - true| / reported sd.
 The bags are written into OUT_DIR, which must not exist yet.
-
-Usage: ``python scripts/diagnosis_study.py OUT_DIR SEEDS [--rpm RPM]``.
 """
 import math
 import os

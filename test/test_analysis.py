@@ -186,4 +186,4 @@ def test_streaming_residual_names_what_the_prediction_lacks():
         sa.push_prediction(i * 20_000, p_dte[i:i + 500], p1[i:i + 500], p2[i:i + 500])
     m = sa.metrics()
     assert m['residual_rms_m'] == pytest.approx(3e-6 / np.sqrt(2), rel=0.1)
-    assert "% at pinion order 1," in m["residual_words"]
+    assert "% at pinion order 1," in m["residual_summary"]

@@ -67,10 +67,13 @@ def run_analyzer(duration_s, pace, base_ns=None, transit=in_order, extra=()):
     try:
         pubs = {name: node.create_publisher(Float64MultiArray, topic, BLOCK_QOS) for name, topic in
                 (('enc', 'daq/encoders'), ('acc', 'daq/accel'), ('tq', 'daq/torque'), ('pred', '/pred/predicted'))}
-        received, rms_topic, spectra = [], [], []
+        received, spectra = [], []
+        topics = {'dte_rms_m': [], 'condition_indicators': [], 'condition_indicators/accel_pinion/fm0': []}
         metrics_sub = node.create_subscription(DiagnosticArray, 'analysis/metrics',
                                                lambda m: received.append((time.monotonic(), m)), DEFAULT_QOS)
-        node.create_subscription(Float64, 'analysis/dte_rms_m', lambda m: rms_topic.append(m.data), DEFAULT_QOS)
+        for name, kind in (('dte_rms_m', Float64), ('condition_indicators', DiagnosticArray),
+                           ('condition_indicators/accel_pinion/fm0', Float64)):
+            node.create_subscription(kind, 'analysis/' + name, topics[name].append, DEFAULT_QOS)
         node.create_subscription(Float64MultiArray, 'analysis/accel_spectrum', spectra.append, DEFAULT_QOS)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
@@ -118,7 +121,7 @@ def run_analyzer(duration_s, pace, base_ns=None, transit=in_order, extra=()):
         rclpy.shutdown()
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=20)
-    return received, rms_topic, spectra, proc.returncode, err
+    return received, topics, spectra, proc.returncode, err
 
 
 def metric_updates(received):
@@ -127,8 +130,14 @@ def metric_updates(received):
     return [(t, m) for t, m in received if not any(kv.key == 'stale_inputs' for kv in m.status[0].values)]
 
 
-def test_live_metrics_rate_latency_and_values():
-    received, rms_topic, spectra, code, err = run_analyzer(3.0, pace=1.0)
+@pytest.fixture(scope='module')
+def analyzer_run():
+    """One real-time run of 3 s, shared by the tests of its metrics and its indicators."""
+    return run_analyzer(3.0, pace=1.0)
+
+
+def test_live_metrics_rate_latency_and_values(analyzer_run):
+    received, topics, spectra, code, err = analyzer_run
     received = metric_updates(received)
     assert exited_cleanly('analyzer', code, err), err
     assert 'Traceback' not in err
@@ -137,9 +146,9 @@ def test_live_metrics_rate_latency_and_values():
     times = np.array([t for t, _ in received])
     rate_hz = (len(times) - 1) / (times[-1] - times[0])
     assert rate_hz >= 2.0
-    values = [{kv.key: float(kv.value) for kv in m.status[0].values if kv.key != 'residual_words'}
+    values = [{kv.key: float(kv.value) for kv in m.status[0].values if kv.key != 'residual_summary'}
               for _, m in received]
-    words = [kv.value for kv in received[-1][1].status[0].values if kv.key == 'residual_words']
+    words = [kv.value for kv in received[-1][1].status[0].values if kv.key == 'residual_summary']
     print('analyzer: %d metric updates at %.2f Hz, latency [ms] %s' % (
         len(values), rate_hz, ' '.join('%.0f' % (1e3 * v['latency_s']) for v in values)))
     assert max(v['latency_s'] for v in values) <= 0.2
@@ -154,13 +163,31 @@ def test_live_metrics_rate_latency_and_values():
     assert last['residual_mean_m'] == pytest.approx(-PRED_OFFSET, abs=2e-7)
     assert last['residual_rms_m'] < 3e-7 and words[0].startswith("the residual's energy")
     assert last['dropped_blocks'] == 0 and last['input_torque_nm'] == 5.0
-    assert rms_topic and rms_topic[-1] == pytest.approx(last['dte_rms_m'])
+    assert topics['dte_rms_m'] and topics['dte_rms_m'][-1].data == pytest.approx(last['dte_rms_m'])
     label = spectra[-1].layout.dim[0].label
     assert label.startswith('frequency|f0_hz=0|df_hz=')
     df = float(label.split('df_hz=')[1].split('|')[0])
     amp = np.asarray(spectra[-1].data)
     assert np.argmax(amp) * df == pytest.approx(210.0, abs=1.5)
     assert spectra[-1].layout.dim[1].label == 'channel|amplitude[m/s^2]'
+
+
+def test_live_condition_indicators(analyzer_run):
+    """analysis/condition_indicators: one status per TSA; a pure mesh tone's FM0 is 2, its sidebands nil."""
+    _, topics, _, _, _ = analyzer_run
+    # 3 s of blocks, every 100 blocks: 3 updates (1 Hz), each over the 1 s window
+    assert len(topics['condition_indicators']) >= 2
+    last = topics['condition_indicators'][-1]
+    names = [st.name.rsplit('/', 1)[-1] for st in last.status]
+    assert names == ['dte_pinion', 'dte_wheel', 'accel_pinion', 'accel_wheel']
+    values = {st.name.rsplit('/', 1)[-1]: {kv.key: float(kv.value) for kv in st.values} for st in last.status}
+    assert set(values['dte_pinion']) == {'fm0', 'fm4', 'na4', 'm6a', 'm8a', 'energy_ratio', 'sideband_level_factor',
+                                         'sideband_index_m', 'residual_variance_m2'}
+    assert 'sideband_index_m_s2' in values['accel_pinion']
+    assert values['accel_pinion']['fm0'] == pytest.approx(2.0, rel=0.02)     # 2 sin(z1 theta1) alone
+    assert values['accel_pinion']['sideband_index_m_s2'] < 1e-3
+    assert values['dte_pinion']['fm0'] == pytest.approx(2.0, rel=0.1)        # the mesh tone and count noise
+    assert topics['condition_indicators/accel_pinion/fm0'][-1].data == pytest.approx(values['accel_pinion']['fm0'])
 
 
 def test_metrics_depend_on_the_data_only_not_on_the_pace():

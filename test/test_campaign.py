@@ -66,6 +66,11 @@ def test_local_cluster_campaign_recovers_the_growing_crack_within_its_uncertaint
     assert trends['pom_modulus_scale']['slope'] < -2 * trends['pom_modulus_scale']['slope_se']
     sd = frame['pom_modulus_scale_sd'].astype(float)
     assert ((sd > 0) & (sd < 0.05)).all(), list(sd)           # the nuisance's 1 sigma of the joint fit
+    # the condition indicators of the wheel's TSAs trend up with the crack (NA4 against the bags before)
+    for tsa in ('dte_wheel', 'accel_wheel'):
+        for name in ('fm4', 'na4'):
+            col = 'ci.%s.%s' % (tsa, name)
+            assert frame[col].iloc[-1] > frame[col].iloc[0] and trends[col]['slope'] > 0, (col, list(frame[col]))
     for name in ('summary.md', 'summary.html', 'trend_best_tooth_defect_stiffness_loss.png'):
         assert (endurance['out'] / name).stat().st_size > 500, name
     assert 'ETA' in endurance['stdout'] and '%d/%d bags' % (N_BAGS, N_BAGS) in endurance['stdout']

@@ -66,8 +66,8 @@ def test_null_case_is_at_the_floor(null_bag, model):
         assert m['accel_rms_error_m_s2'] < 0.1 * m['accel_rms_measured_m_s2']
         assert m['replay_pinion_angle_error_rms_rad'] < 0.003 and m['replay_angle_locked']
         assert abs(m['mesh_phase_rad']) < 0.005          # encoders zeroed at rest at the model's zero
-        assert 'the residual is at the measurement floor' in c.words
-    assert any(w.startswith('from 4.9') and '(x2.0' in w for w in result.words)    # split by operating point
+        assert 'the residual is at the measurement floor' in c.summary
+    assert any(w.startswith('from 4.9') and '(x2.0' in w for w in result.summary)    # split by operating point
     # the load doubles the DTE fluctuation (Table 5 trend), measured and modelled alike
     lo, hi = result.conditions
     assert hi.metrics['dte_rms_measured_m'] > 1.5 * lo.metrics['dte_rms_measured_m']
@@ -77,7 +77,7 @@ def test_hidden_runout_is_named_by_its_order(runout_bag, model):
     measurement, truth, _ = runout_bag
     assert 'pinion_runout' in truth['model']['effects']     # the truth lives beside the bag only
     (c,) = compare(measurement, model).conditions
-    said = re.search(r"the residual's energy is (\d+) % at pinion order 1( and its sidebands around fm)?,", c.words)
+    said = re.search(r"the residual's energy is (\d+) % at pinion order 1( and its sidebands around fm)?,", c.summary)
     assert said and int(said.group(1)) >= 80
     family, fraction = c.split['families'][0]['family'], c.split['families'][0]['fraction']
     assert family == 'pinion order 1' and fraction > 0.8
@@ -98,7 +98,7 @@ def test_history_error_falls_when_the_effect_is_added(runout_bag, model):
     assert doc['effects'][-1] == 'pinion_runout'
     row = doc['conditions'][0]
     for key in ('dte_rms_error_m', 'max_dte_error_pct', 'accel_rms_error_m_s2', 'floor_dte_residual_rms_m',
-                'orders', 'accel_orders', 'split', 'words'):
+                'orders', 'accel_orders', 'split', 'summary'):
         assert key in row
     fm_accel = next(o for o in row['accel_orders'] if o['label'] == 'fm')
     assert fm_accel['measured_m_s2'] > 10 * fm_accel['residual_m_s2']     # the model predicts the mesh order
@@ -112,10 +112,10 @@ def test_tooth_defect_is_located_on_its_wheel_tooth(model, tmp_path):
     synthesize_bag(tmp_path / 'bag', plant, [(600, 10.0, 2.8)], seed=5)
     (c,) = compare(load_measurement(tmp_path / 'bag'), model).conditions
     assert int(np.argmax(c.split['by_wheel_tooth_m'])) == 7
-    assert 'wheel tooth 7 stands out' in c.words
+    assert 'wheel tooth 7 stands out' in c.summary
     # 'many' or, with wheel order 1 listed on its own (the drive's speed loop answers the
     # once-per-revolution stiffness loss), 'other' wheel orders
-    assert 'wheel orders and their sidebands (a local feature of one wheel revolution)' in c.words
+    assert 'wheel orders and their sidebands (a local feature of one wheel revolution)' in c.summary
 
 
 def test_find_segments_splits_at_steps_ramps_and_gaps():
@@ -145,7 +145,7 @@ def test_compare_command_json_report_and_history(runout_bag, tmp_path):
     doc = json.loads(out.stdout)
     assert [h['step'] for h in doc['history']] == ['model', '+pinion_runout']
     assert doc['history'][1]['dte_rms_error_m'] < 0.1 * doc['history'][0]['dte_rms_error_m']
-    for key in ('bag', 'model', 'effects', 'conditions', 'by_operating_point', 'words', 'warnings'):
+    for key in ('bag', 'model', 'effects', 'conditions', 'by_operating_point', 'summary', 'warnings'):
         assert key in doc
     names = {p.name for p in (tmp_path / 'report').iterdir()}
     assert {'report.md', 'history.png', 'c0_dte_overlay.png', 'c0_spectra.png', 'c0_residual_spectrum.png',
@@ -231,7 +231,7 @@ def test_a_bag_started_under_load_compares_the_fluctuation_only(model, tmp_path)
     (c,) = compare(measurement, model).conditions
     m = c.metrics
     assert m['max_dte_error_pct'] is None and m['max_dte_measured_m'] is None and m['dte_mean_known'] is False
-    assert 'zeroed under load' in c.words and 'max DTE' not in c.words
+    assert 'zeroed under load' in c.summary and 'max DTE' not in c.summary
     pitch = 2 * np.pi / 21
     offset = (angle - m['mesh_phase_rad']) / pitch
     assert abs(offset - round(offset)) < 0.01          # the model's teeth put where the plant's were

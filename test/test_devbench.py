@@ -83,9 +83,9 @@ def test_calibration_is_healthy_and_leaves_the_form_error_as_the_benchs_floor(ca
     _, cal = calibrated
     assert cal['residual_to_floor_after'] < cal['residual_to_floor_before']
     # what the model cannot fit on this bench is kept as its discrepancy floor, not passed on as a fault
-    assert cal['discrepancy'], cal['words']
+    assert cal['discrepancy'], cal['summary']
     assert cal['forms']['accelerometer.response']['determined'] is False, cal['forms']
-    assert any('accelerometer.response' in w and 'not identifiable' in w for w in cal['words'])
+    assert any('accelerometer.response' in w and 'not identifiable' in w for w in cal['summary'])
 
 
 @pytest.mark.parametrize('name', ['healthy_2load', 'null_case', 'pinion_runout', 'wheel_runout', 'tooth_defect',
@@ -127,3 +127,33 @@ def test_combination_is_found_one_effect_per_round_then_nothing(calibrated, tmp_
         found.append(verdict['effect'])
         current = written
     assert sorted(found) == sorted(hidden)
+
+
+def test_condition_indicators_see_the_defect_and_the_runouts_against_the_healthy_bags():
+    """`gear-bench indicators` (no model) on every bag, NA4 against the healthy two-load bag: a tooth defect
+    raises FM4 and NA4 of the wheel's TSAs far above every healthy bag's; a runout raises FM0 of the DTE on
+    its shaft, a wheel runout also the wheel's sideband index (bench D's runouts do not shift the contact:
+    its pinion runout's sidebands stay near the healthy ones, measured)."""
+    key = _key()['bags']
+    reference = _bag('healthy_2load')
+    ind = {}
+    for name in key:
+        doc = json.loads(_cli('indicators', _bag(name), '--reference', reference, '--json').stdout)
+        ind[name] = [c['condition_indicators'] for c in doc['conditions']]
+    healthy = [c for n in key if not key[n]['hidden_effects'] for c in ind[n]]
+
+    def top(signal_shaft, indicator):
+        return max(c[signal_shaft][indicator] for c in healthy)
+
+    for name, bag in key.items():
+        hidden = bag['hidden_effects']
+        for c in ind[name]:
+            if 'tooth_defect' in hidden:
+                for tsa in ('dte_wheel', 'accel_wheel'):
+                    assert c[tsa]['fm4'] > 5 * top(tsa, 'fm4'), (name, tsa)
+                    assert c[tsa]['na4'] > 5 * top(tsa, 'na4'), (name, tsa)
+            if set(hidden) == {'wheel_runout'}:
+                assert c['dte_wheel']['fm0'] > 1.5 * top('dte_wheel', 'fm0'), name
+                assert c['dte_wheel']['sideband_index'] > 3 * top('dte_wheel', 'sideband_index'), name
+            if set(hidden) == {'pinion_runout'}:
+                assert c['dte_pinion']['fm0'] > 1.3 * top('dte_pinion', 'fm0'), name

@@ -115,21 +115,21 @@ def test_calibration_fits_the_drawn_bench(bench):
     # what a steady run cannot inform is said so, with the run that would
     for key in ('gear_pair.pinion.shaft_radius_m', 'gear_pair.design_backlash_m'):
         assert not estimate[key]['identified'], key
-        assert any(key in w and 'identified by' in w for w in cal.words), key
+        assert any(key in w and 'identified by' in w for w in cal.summary), key
     # the paper's pair has no transmission error: which form the accelerometer has is not told, and said so
     assert not cal.forms['accelerometer.response']['determined']
-    assert any('accelerometer.response' in w and 'not identifiable' in w for w in cal.words)
-    assert cal.healthy, cal.words
+    assert any('accelerometer.response' in w and 'not identifiable' in w for w in cal.summary)
+    assert cal.healthy, cal.summary
     assert cal.after.ratio < cal.before.ratio
     if name == 'one_load':
-        assert any('one load only' in w for w in cal.words)
+        assert any('one load only' in w for w in cal.summary)
 
 
 def test_uncalibrated_model_on_another_bench_is_told_to_calibrate(bench, tmp_path_factory):
     """Day one: the paper model as installed, on a healthy run of a bench it was not made from."""
     measurement, _ = _record(tmp_path_factory, bench, {}, seed=bench[1].seed + 5, start='rest')
     result = diagnose(measurement, BASELINE, DEFAULT_CHAIN)
-    assert result.verdict['kind'] in ('calibration_error', 'no_missing_effect'), result.words
+    assert result.verdict['kind'] in ('calibration_error', 'no_missing_effect'), result.summary
     assert result.verdict['kind'] != 'missing_effect'
 
 
@@ -138,7 +138,7 @@ def test_healthy_run_reports_no_missing_effect(bench, tmp_path_factory):
     start = 'rest' if BENCHES[name]['calibration_start'] == 'rolling' else 'rolling'
     measurement, _ = _record(tmp_path_factory, bench, {}, seed=bench[1].seed + 7, start=start)
     result = diagnose(measurement, model, chain)
-    assert result.verdict['kind'] == 'no_missing_effect', result.words
+    assert result.verdict['kind'] == 'no_missing_effect', result.summary
 
 
 # ------------------------------------------------------------------ hidden effects
@@ -165,7 +165,7 @@ def hidden(request, bench, tmp_path_factory):
 def test_hidden_effect_is_the_verdict(hidden):
     name, effect, _, result, *_ = hidden
     assert result.best.name == effect, [(c.name, round(c.delta_bic)) for c in result.candidates]
-    assert result.verdict['kind'] == 'missing_effect' and result.verdict['effect'] == effect, result.words
+    assert result.verdict['kind'] == 'missing_effect' and result.verdict['effect'] == effect, result.summary
 
 
 def _assert_close(name, fitted, truth):

@@ -1,9 +1,10 @@
 """Node parameter ranges (ParamSpec) agree with the physics classes' own checks.
 
-Each bench node declares its ROS parameters with ranges (gear_bench), and the
-gear_model class it builds re-checks its fields. The two are written twice; this
-pins them together: every bound a node accepts, the physics accepts, and a
-value just beyond it is refused by both, with a ParameterError naming the field.
+Each bench node declares its ROS parameters from the ``RANGES`` of the gear_model
+class it builds (gear_bench.node_support.common.physics_param), which the class
+checks its fields against: the range is stated once. This pins the result: every
+bound a node accepts, the physics accepts, and a value just beyond it is refused
+by both, with a ParameterError naming the field.
 """
 import dataclasses
 import importlib
@@ -62,3 +63,11 @@ def test_node_bound_is_the_physics_bound(node, spec, side, bound):
     build(dict(defaults, **{spec.name: type(spec.default)(bound)}))          # the node's bound: accepted
     with pytest.raises(ParameterError, match=spec.name):
         build(dict(defaults, **{spec.name: _beyond(spec, side, bound)}))     # just beyond: refused
+
+
+@pytest.mark.parametrize('node, owner', [(n, cls) for n, (cls, _) in PHYSICS.items()])
+def test_every_range_a_class_checks_is_a_node_parameter(node, owner):
+    specs = {s.name: s for s in importlib.import_module('gear_bench.nodes.' + node).PARAMETERS}
+    for name, valid in owner.RANGES.items():
+        assert (specs[name].min_value, specs[name].max_value) == (valid.low, valid.high), name
+        assert specs[name].description == valid.label

@@ -36,7 +36,7 @@ def _table(cal):
             '%s [%s]' % (e['key'], e['unit']), e['prior'], e['value'],
             '-' if e['uncertainty'] is None else '%.3g' % e['uncertainty'], status))
     lines.append('')
-    lines += cal.words
+    lines += cal.summary
     return '\n'.join(lines)
 
 

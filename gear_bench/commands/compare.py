@@ -90,7 +90,13 @@ def _table(doc):
             c['pinion_speed_rpm'], c['input_torque_nm'],
             ', '.join('%s %.2e m (%.0f %%)' % (o['label'], o['residual_m'], 100 * o['residual_energy_fraction'])
                       for o in top)))
-    lines += ['  ' + w for w in doc['words']]
+    for c in doc['conditions']:
+        lines.append('  %.0f rpm %.2f N m condition indicators (FM0 / FM4 / NA4 / sideband index): %s' % (
+            c['pinion_speed_rpm'], c['input_torque_nm'], ', '.join(
+                '%s %.3g / %.3g / %.3g / %.3g %s' % (tsa, v['fm0'], v['fm4'], v['na4'], v['sideband_index'],
+                                                   'm' if tsa.startswith('dte') else 'm/s^2')
+                for tsa, v in c['condition_indicators'].items())))
+    lines += ['  ' + w for w in doc['summary']]
     if len(doc['history']) > 1:
         lines.append('history:')
         lines.append('  %-28s %18s %18s' % ('step', 'DTE RMS error [m]', 'max-DTE error [%]'))
@@ -140,13 +146,13 @@ def _report_head(doc):
             c['pinion_speed_rpm'], c['input_torque_nm'], c['dte_rms_error_m'], c['dte_rms_measured_m'],
             c['floor_dte_residual_rms_m'], _cell(c['max_dte_measured_m'], '%.4e'), _cell(c['max_dte_model_m'], '%.4e'),
             _cell(c['max_dte_error_pct'], '%+.1f'), c['accel_rms_error_m_s2']))
-    return md + ['', '## In words', ''] + ['- ' + w for w in doc['words']]
+    return md + ['', '## In words', ''] + ['- ' + w for w in doc['summary']]
 
 
 def _report_condition(md, directory, tag, c0, c, history, g):
     """One condition's section: its words, its strongest residual orders and its four plots."""
     import matplotlib.pyplot as plt
-    md += ['', '## %s' % c.segment.label, '', c.words, '',
+    md += ['', '## %s' % c.segment.label, '', c.summary, '',
            '| order | kind | measured [m] | model [m] | residual [m] | share of residual energy |',
            '|---|---|---|---|---|---|']
     for o in sorted(c.orders, key=lambda o: -o['residual_energy_fraction'])[:8]:

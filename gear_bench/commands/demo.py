@@ -116,7 +116,7 @@ def _calibrate(args, bag, model_path):
         if e['identified']:
             _say('   %-44s %.4g +- %.2g %s (was %.4g)' % (e['key'], e['value'], e['uncertainty'], e['unit'],
                                                       e['prior']))
-    for w in cal.words:
+    for w in cal.summary:
         if 'not identifiable' in w or 'above the floor' in w or 'at the floor' in w:
             _say('   ' + w)
     path = os.path.join(args.out, 'model_calibrated.yaml')
@@ -157,7 +157,7 @@ def run(args):
 
     _say('== 4. compare with %s (effects: %s; chain: %s)' % (model_path, ', '.join(model.effect_names), chain.source))
     first = compare(measurement, model, chain)
-    for words in first.words:
+    for words in first.summary:
         _say('   ' + words)
     history = [('calibrated model', first)]
     rounds = []

@@ -51,7 +51,7 @@ def _table(result):
         lines.append('  %-4d %-12s %-24s %10.1f %3d %12.3e %s  %s' % (
             i, c.kind, c.name, c.delta_bic, c.n_parameters, c.error_before['dte_rms_m'], after, params))
     lines.append('')
-    lines.append(result.words)
+    lines.append(result.summary)
     for w in result.warnings:
         lines.append('warning: ' + w)
     return '\n'.join(lines)

@@ -23,14 +23,15 @@ that into a one-line error on stderr and exit code 2, and turns SIGINT/SIGTERM
 into a clean shutdown with exit code 0 (no traceback), a second signal during the
 shutdown included.
 """
+import dataclasses
 import faulthandler
+import inspect
 import math
 import os
 import re
 import signal
 import sys
 import threading
-from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
@@ -55,7 +56,7 @@ from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg,
 from gear_model.bench.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
 
 __all__ = ['BenchNode', 'ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node', 'ignore_stop_signals',
-           'resolve_config_path', 'time_msg', 'diagnostic_array', 'OK', 'WARN', 'ERROR',
+           'resolve_config_path', 'time_msg', 'diagnostic_array', 'diagnostic_array_of', 'OK', 'WARN', 'ERROR',
            'EXIT_PARAMETER_ERROR', 'TEARDOWN_DEADLINE_SIGNAL', 'TYPED_QOS', 'BENCH_NODES', 'build_physics', 'SensorNode', 'last_sample_ns']
 
 #: 50 Hz typed topics: reliable like DEFAULT_QOS but a history of 100 (2 s at 50 Hz), so a
@@ -109,7 +110,7 @@ class NodeParameterError(ValueError):
         super().__init__(f'{node}: parameter {name!r} = {value!r} is invalid: {valid}')
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class ParamSpec:
     """Declaration of one node parameter.
 
@@ -190,6 +191,22 @@ class ParamSpec:
         if self.choices is not None and value not in self.choices:
             raise NodeParameterError(node_name, self.name, value, self.valid_text())
         return list(value) if isinstance(value, tuple) else value
+
+
+def physics_default(owner, name):
+    """The default of ``name`` in gear_model bench class ``owner`` (a dataclass field or an
+    ``__init__`` argument): one default for the class and the node that builds it."""
+    if dataclasses.is_dataclass(owner):
+        return next(f.default for f in dataclasses.fields(owner) if f.name == name)
+    return inspect.signature(owner.__init__).parameters[name].default
+
+
+def physics_param(owner, name):
+    """The ParamSpec of a numeric parameter that gear_model bench class ``owner`` checks:
+    its range, description and unit from ``owner.RANGES`` (the one statement of them) and its
+    default from the class (:func:`physics_default`)."""
+    valid = owner.RANGES[name]
+    return ParamSpec(name, physics_default(owner, name), valid.label, min_value=valid.low, max_value=valid.high)
 
 
 def _overrides(node):
@@ -310,12 +327,19 @@ def diagnostic_array(t_ns, name, hardware_id, level, message, values):
     values : dict
         Key (with unit) -> value, formatted with ``repr`` for floats.
     """
+    return diagnostic_array_of(t_ns, [(name, hardware_id, level, message, values)])
+
+
+def diagnostic_array_of(t_ns, statuses):
+    """DiagnosticArray with several statuses, each ``(name, hardware_id, level, message, values)``
+    as :func:`diagnostic_array`'s arguments."""
     msg = DiagnosticArray()
     msg.header.stamp = time_msg(t_ns)
-    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
-    status.values = [KeyValue(key=k, value=repr(v) if isinstance(v, float) else str(v))
-                     for k, v in values.items()]
-    msg.status = [status]
+    for name, hardware_id, level, message, values in statuses:
+        status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
+        status.values = [KeyValue(key=k, value=repr(v) if isinstance(v, float) else str(v))
+                         for k, v in values.items()]
+        msg.status.append(status)
     return msg
 
 

@@ -10,34 +10,18 @@ import sys
 
 from sensor_msgs.msg import Imu
 
-from gear_bench.node_support.common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
+from gear_bench.node_support.common import (TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, physics_default,
+                                           physics_param, run_node, time_msg)
 from gear_model.bench.sensors import AccelerometerModel
 
-PARAMETERS = (
-    ParamSpec('sensitivity_v_per_g', 0.1, 'sensor sensitivity [V/g]', min_value=1e-4, max_value=100.0),
-    ParamSpec('adc_range_v', 5.0, 'DAQ input range +- [V]', min_value=0.01, max_value=100.0),
-    ParamSpec('adc_bits', 16, 'DAQ resolution [bit]', min_value=4, max_value=32),
-    ParamSpec('loa_path_gain', 0.1, 'mesh -> bearing seat transmissibility, line of action [-]',
-              min_value=0.0, max_value=100.0),
-    ParamSpec('x_path_gain', 0.1, 'mesh -> bearing seat transmissibility, x [-]', min_value=0.0,
-              max_value=100.0),
-    ParamSpec('loa_resonance_hz', 2600.0, 'mounting-path mode, line of action [Hz]', min_value=1.0,
-              max_value=20_000.0),
-    ParamSpec('x_resonance_hz', 1900.0, 'mounting-path mode, x [Hz]', min_value=1.0, max_value=20_000.0),
-    ParamSpec('loa_damping_ratio', 0.05, 'mounting-path damping, line of action [-]', min_value=1e-3,
-              max_value=2.0),
-    ParamSpec('x_damping_ratio', 0.05, 'mounting-path damping, x [-]', min_value=1e-3, max_value=2.0),
-    ParamSpec('x_angle_from_loa_deg', 70.0, 'angle between x and the line of action [deg]',
-              min_value=0.0, max_value=90.0),
-    ParamSpec('structural_noise_std_m_s2', 0.5, 'broadband structure-borne noise [m/s^2]',
-              min_value=0.0, max_value=1e4),
-    ParamSpec('electrical_noise_std_v', 5e-4, 'sensor + cable noise [V]', min_value=0.0, max_value=10.0),
-    ParamSpec('seed', 2, 'noise generator seed [-]', min_value=0),
-    ParamSpec('response', 'relative_acceleration', 'what the seat responds to: the gears\' relative '
-              'acceleration (dte\'\') or the mesh deflection\'s (dte - e)\'\' [-]',
+PARAMETERS = tuple(physics_param(AccelerometerModel, name) for name in AccelerometerModel.RANGES) + (
+    ParamSpec('seed', physics_default(AccelerometerModel, 'seed'), 'noise generator seed [-]', min_value=0),
+    ParamSpec('response', physics_default(AccelerometerModel, 'response'), 'what the seat responds to: the '
+              'gears\' relative acceleration (dte\'\') or the mesh deflection\'s (dte - e)\'\' [-]',
               choices=tuple(AccelerometerModel.RESPONSES)),
-    ParamSpec('sampling', 'two_sample_mean', 'DAQ front end: mean over +-1 sample (no folding near the DAQ '
-              'rate) or the instant (no anti-alias filter) [-]', choices=AccelerometerModel.SAMPLINGS),
+    ParamSpec('sampling', physics_default(AccelerometerModel, 'sampling'), 'DAQ front end: mean over +-1 '
+              'sample (no folding near the DAQ rate) or the instant (no anti-alias filter) [-]',
+              choices=AccelerometerModel.SAMPLINGS),
 )
 
 

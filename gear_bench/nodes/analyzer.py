@@ -16,9 +16,16 @@ Publishes (relative to the namespace):
   minus acquisition time of the newest sample, same clock).
 - ``analysis/<metric>`` (std_msgs/Float64) for plotting: dte_rms_m, max_dte_m,
   dte_mean_m, accel_rms_m_s2, mesh_frequency_hz, latency_s, residual_rms_m, residual_mean_m
-  (``residual_words`` in the metrics says where the residual's energy is). The residual
+  (``residual_summary`` in the metrics says where the residual's energy is). The residual
   is synchronous, as ``gear-bench compare``: the per-shaft TSA of the measured DTE
   (bench encoders) minus that of the predicted DTE (on the predictor's angles).
+- ``analysis/condition_indicators`` (DiagnosticArray), every ``indicator_period_blocks``: one
+  status per TSA (``<node>/dte_pinion``, ``dte_wheel``, ``accel_pinion``, ``accel_wheel``: the
+  signal and the shaft it is averaged on) with FM0, FM4, NA4, M6A, M8A, energy_ratio,
+  sideband_level_factor (ratios [1]), sideband_index_<unit> and residual_variance_<unit^2>
+  (:mod:`gear_model.analysis.condition_indicators`; NA4 against the mean residual variance of
+  the updates so far); and ``analysis/condition_indicators/<tsa>/<indicator>`` (Float64) for
+  plotting.
 - ``analysis/dte_spectrum``, ``analysis/accel_spectrum`` (Float64MultiArray):
   amplitude per bin; ``dim[0].label = "frequency|f0_hz=0|df_hz=<df>|mesh_frequency_hz=<fm>"``
   (frequency axis; mesh-order axis = frequency / fm), ``dim[1].label = "channel|amplitude[<unit>]"``.
@@ -47,8 +54,10 @@ from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from gear_bench.node_support.common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
-                                    declare_parameters, diagnostic_array, resolve_config_path, run_node)
+                                           declare_parameters, diagnostic_array, diagnostic_array_of,
+                                           resolve_config_path, run_node)
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_model.analysis.condition_indicators import SIGNAL_SHAFTS
 from gear_model.analysis.signals import dte_from_encoders
 from gear_model.analysis.streaming import StreamingAnalyzer
 from gear_model.physics.geometry import GearGeometry
@@ -67,6 +76,8 @@ PARAMETERS = (
     ParamSpec('predictor_namespace', '', 'namespace of a gear_pair predictor ("" = none) [-]'),
     ParamSpec('prediction_delay_s', 0.05, 'the residual leaves out the newest this-many seconds, which '
               'the predictor may not have reached yet [s]', min_value=0.0, max_value=1.0),
+    ParamSpec('indicator_period_blocks', 100, 'measured blocks between condition-indicator updates [blocks] '
+              '(100 x 10 ms = 1 Hz)', min_value=1, max_value=6000),
     ParamSpec('min_update_interval_s', 0.1, 'skip a metric update that comes sooner than this after the '
               'previous one (lockstep faster than real time: keep up with the blocks) [s, wall clock]',
               min_value=0.0, max_value=10.0),
@@ -75,6 +86,10 @@ PARAMETERS = (
 #: metrics also published as std_msgs/Float64 on analysis/<name>
 PLOT_METRICS = ('dte_rms_m', 'max_dte_m', 'dte_mean_m', 'accel_rms_m_s2', 'mesh_frequency_hz',
                 'latency_s', 'residual_rms_m', 'residual_mean_m')
+#: condition indicators also published as std_msgs/Float64 on analysis/condition_indicators/<tsa>/<name>
+PLOT_INDICATORS = ('fm0', 'fm4', 'na4', 'm6a', 'm8a', 'energy_ratio', 'sideband_level_factor', 'sideband_index')
+#: unit suffix of the signal-valued indicators, per signal
+_INDICATOR_SUFFIX = {'dte': ('m', 'm2'), 'accel': ('m_s2', 'm2_s4')}
 #: blocks a lone encoder, accel or torque block waits for its partners [blocks]: in real time the
 #: streams arrive within a few blocks of each other; in lockstep the plant does not wait for the
 #: sensor nodes, so one may fall behind another by up to the QoS depth (1000) at full speed-up
@@ -124,6 +139,11 @@ class AnalyzerNode(BenchNode):
         self.torque = {}
         self.metric_pubs = {k: self.create_publisher(Float64, 'analysis/' + k, DEFAULT_QOS) for k in PLOT_METRICS}
         self.metrics_pub = self.create_publisher(DiagnosticArray, 'analysis/metrics', DEFAULT_QOS)
+        self.indicators_pub = self.create_publisher(DiagnosticArray, 'analysis/condition_indicators', DEFAULT_QOS)
+        self.indicator_pubs = {
+            (tsa, name): self.create_publisher(Float64, 'analysis/condition_indicators/%s/%s' % (tsa, name),
+                                               DEFAULT_QOS)
+            for tsa in ('%s_%s' % ss for ss in SIGNAL_SHAFTS) for name in PLOT_INDICATORS}
         self.dte_pub = self.create_publisher(Float64MultiArray, 'analysis/dte', BLOCK_QOS)
         self.spectrum_pubs = {k: self.create_publisher(Float64MultiArray, 'analysis/%s_spectrum' % k, DEFAULT_QOS)
                               for k in ('dte', 'accel')}
@@ -204,6 +224,8 @@ class AnalyzerNode(BenchNode):
                 self.torque = {'input_torque_nm': float(b.channel('input_torque').mean()),
                                'output_torque_nm': float(b.channel('output_torque').mean()),
                                'pinion_speed_rpm': float(b.channel('input_speed').mean())}
+            if seq % self.params.indicator_period_blocks == self.params.indicator_period_blocks - 1:
+                self._publish_indicators()
             if seq % self.params.publish_period_blocks == self.params.publish_period_blocks - 1:
                 now_s = time.monotonic()
                 if now_s - self.last_update_wall_s < self.params.min_update_interval_s:
@@ -244,6 +266,28 @@ class AnalyzerNode(BenchNode):
             self.deferred_seq = None
             self.last_update_wall_s = time.monotonic()
             self._publish()
+
+    def _publish_indicators(self):
+        """The condition indicators of the window (nothing until it holds a revolution of each shaft)."""
+        try:
+            indicators = self.analyzer.condition_indicators()
+        except ParameterError as exc:
+            self.get_logger().warning('no condition indicators: %s' % exc)
+            return
+        if not indicators:
+            return
+        statuses = []
+        for tsa, ind in indicators.items():
+            signal, shaft = tsa.split('_')
+            unit, unit2 = _INDICATOR_SUFFIX[signal]
+            values = {k: v for k, v in ind.as_dict().items() if k not in ('sideband_index', 'residual_variance')}
+            values['sideband_index_' + unit] = ind.sideband_index
+            values['residual_variance_' + unit2] = ind.residual_variance
+            statuses.append(('%s/%s' % (self.get_fully_qualified_name(), tsa), 'analyzer', OK,
+                             '%s TSA on the %s' % ('DTE' if signal == 'dte' else 'acceleration', shaft), values))
+            for name in PLOT_INDICATORS:
+                self.indicator_pubs[tsa, name].publish(Float64(data=float(getattr(ind, name))))
+        self.indicators_pub.publish(diagnostic_array_of(self.analyzer.newest_sample_ns, statuses))
 
     def _publish(self):
         newest = self.analyzer.newest_sample_ns

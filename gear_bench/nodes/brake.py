@@ -17,36 +17,23 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
 from gear_bench.node_support.common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
-                                    declare_parameters, diagnostic_array, load_program, run_node)
+                                    declare_parameters, diagnostic_array, load_program, physics_param, run_node)
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.bench.actuators import BRAKE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake
 
-_DEFAULTS = BrakeParameters()     # one set of defaults: the physics dataclass
 
 PARAMETERS = (
     ParamSpec('control_mode', 'torque',
               'initial tension-controller mode', choices=('torque', 'current')),
     ParamSpec('setpoint_nm', 0.0,
               'initial brake torque on the wheel shaft [N m] (torque mode)',
-              min_value=0.0, max_value=1e4),
+              min_value=0.0, max_value=BrakeParameters.RANGES['rated_torque_n_m'].high),
     ParamSpec('setpoint_a', 0.0,
-              'initial excitation current [A] (current mode)', min_value=0.0, max_value=100.0),
+              'initial excitation current [A] (current mode)', min_value=0.0,
+              max_value=BrakeParameters.RANGES['rated_current_a'].high),
     ParamSpec('scenario', '',
               'tension-controller program: scenario YAML path, empty = topic setpoints'),
-    ParamSpec('rated_torque_n_m', _DEFAULTS.rated_torque_n_m,
-              'rated brake torque [N m]', min_value=0.1, max_value=1e4),
-    ParamSpec('rated_current_a', _DEFAULTS.rated_current_a,
-              'excitation current at rated torque [A]', min_value=0.01, max_value=100.0),
-    ParamSpec('current_time_constant_s', _DEFAULTS.current_time_constant_s,
-              'current loop + coil time constant [s]', min_value=1e-4, max_value=10.0),
-    ParamSpec('torque_time_constant_s', _DEFAULTS.torque_time_constant_s,
-              'powder torque build-up time constant [s]', min_value=1e-4, max_value=10.0),
-    ParamSpec('torque_ramp_rate_n_m_per_s', _DEFAULTS.torque_ramp_rate_n_m_per_s,
-              'soft start/stop ramp of the wheel torque setpoint [N m/s]',
-              min_value=0.01, max_value=1e6),
-    ParamSpec('hysteresis_current_a', _DEFAULTS.hysteresis_current_a,
-              'magnetisation hysteresis width [A], at most 0.2 x rated_current_a', min_value=0.0,
-              max_value=20.0),
+) + tuple(physics_param(BrakeParameters, name) for name in BrakeParameters.RANGES) + (
     ParamSpec('status_rate_hz', 10.0,
               'brake/status rate [Hz of bench time]', min_value=0.1, max_value=100.0),
 )

@@ -9,13 +9,14 @@ import sys
 
 from sensor_msgs.msg import JointState
 
-from gear_bench.node_support.common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
+from gear_bench.node_support.common import (TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, physics_default,
+                                           physics_param, run_node, time_msg)
 from gear_model.bench.sensors import EncoderModel
 
 PARAMETERS = (
-    ParamSpec('pulses_per_rev', 3600, 'encoder lines per revolution [1/rev]', min_value=1,
-              max_value=10_000_000),
-    ParamSpec('quadrature_factor', 4, 'edges counted per line [-]', choices=(1, 2, 4)),
+    physics_param(EncoderModel, 'pulses_per_rev'),
+    ParamSpec('quadrature_factor', physics_default(EncoderModel, 'quadrature_factor'), 'edges counted per line [-]',
+              choices=(1, 2, 4)),
 )
 
 

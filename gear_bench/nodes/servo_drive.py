@@ -21,36 +21,18 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
 from gear_bench.node_support.common import (BenchNode, ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
-                                    diagnostic_array, load_program, run_node)
+                                    diagnostic_array, load_program, physics_param, run_node)
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.bench.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
 
-_DEFAULTS = ServoDriveParameters()     # one set of defaults: the physics dataclass
 
 PARAMETERS = (
     ParamSpec('setpoint_rpm', 0.0,
               'initial speed setpoint at the gear input shaft [rpm]',
-              min_value=0.0, max_value=6000.0),
+              min_value=0.0, max_value=ServoDriveParameters.RANGES['max_speed_rpm'].high),
     ParamSpec('scenario', '',
               'PLC program: scenario YAML path, empty = topic setpoints only'),
-    ParamSpec('max_speed_rpm', _DEFAULTS.max_speed_rpm,
-              'interlock: highest setpoint [rpm]', min_value=1.0, max_value=6000.0),
-    ParamSpec('rated_power_w', _DEFAULTS.rated_power_w,
-              'motor rated power [W]', min_value=1.0, max_value=1e5),
-    ParamSpec('peak_motor_torque_n_m', _DEFAULTS.peak_motor_torque_n_m,
-              'motor peak torque [N m]', min_value=0.01, max_value=1e3),
-    ParamSpec('torque_constant_n_m_per_a', _DEFAULTS.torque_constant_n_m_per_a,
-              'motor torque constant [N m/A]', min_value=1e-3, max_value=100.0),
-    ParamSpec('reducer_ratio', _DEFAULTS.reducer_ratio,
-              'servo reducer speed ratio [-]', min_value=1.0, max_value=1000.0),
-    ParamSpec('reducer_efficiency', _DEFAULTS.reducer_efficiency,
-              'reducer efficiency [-]', min_value=0.1, max_value=1.0),
-    ParamSpec('ramp_rate_rpm_per_s', _DEFAULTS.ramp_rate_rpm_per_s,
-              'setpoint ramp at the input shaft [rpm/s]', min_value=1.0, max_value=1e5),
-    ParamSpec('stop_ramp_rate_rpm_per_s', _DEFAULTS.stop_ramp_rate_rpm_per_s,
-              'watchdog stop ramp [rpm/s]', min_value=1.0, max_value=1e5),
-    ParamSpec('watchdog_timeout_s', _DEFAULTS.watchdog_timeout_s,
-              'longest gap between setpoints [s]', min_value=0.01, max_value=3600.0),
+) + tuple(physics_param(ServoDriveParameters, name) for name in ServoDriveParameters.RANGES) + (
     ParamSpec('status_rate_hz', 10.0,
               'drive/status rate [Hz of bench time]', min_value=0.1, max_value=100.0),
 )

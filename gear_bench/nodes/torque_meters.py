@@ -11,31 +11,12 @@ import sys
 
 from geometry_msgs.msg import WrenchStamped
 
-from gear_bench.node_support.common import TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, run_node, time_msg
+from gear_bench.node_support.common import (TYPED_QOS, ParamSpec, SensorNode, last_sample_ns, physics_default,
+                                           physics_param, run_node, time_msg)
 from gear_model.bench.sensors import TorqueMeterModel
 
-PARAMETERS = (
-    ParamSpec('input_bandwidth_hz', 500.0, 'input torque channel -3 dB frequency [Hz]',
-              min_value=0.01, max_value=25_000.0),
-    ParamSpec('output_bandwidth_hz', 500.0, 'output torque channel -3 dB frequency [Hz]',
-              min_value=0.01, max_value=25_000.0),
-    ParamSpec('input_noise_std_n_m', 0.005, 'input torque white noise std [N m]', min_value=0.0,
-              max_value=100.0),
-    ParamSpec('output_noise_std_n_m', 0.01, 'output torque white noise std [N m]', min_value=0.0,
-              max_value=100.0),
-    ParamSpec('input_offset_n_m', 0.01, 'input torque zero offset [N m]', min_value=-100.0,
-              max_value=100.0),
-    ParamSpec('output_offset_n_m', -0.02, 'output torque zero offset [N m]', min_value=-100.0,
-              max_value=100.0),
-    ParamSpec('input_gain', 1.0, 'input torque span: measured / true [-]', min_value=0.5,
-              max_value=2.0),
-    ParamSpec('output_gain', 1.0, 'output torque span: measured / true [-]', min_value=0.5,
-              max_value=2.0),
-    ParamSpec('speed_bandwidth_hz', 100.0, 'speed channels -3 dB frequency [Hz]', min_value=0.01,
-              max_value=25_000.0),
-    ParamSpec('speed_resolution_rpm', 0.1, 'speed quantization step [rpm], 0 = none', min_value=0.0,
-              max_value=100.0),
-    ParamSpec('seed', 1, 'noise generator seed [-]', min_value=0),
+PARAMETERS = tuple(physics_param(TorqueMeterModel, name) for name in TorqueMeterModel.RANGES) + (
+    ParamSpec('seed', physics_default(TorqueMeterModel, 'seed'), 'noise generator seed [-]', min_value=0),
 )
 
 

@@ -331,7 +331,7 @@ class Calibration:
         Relative 1-sigma of the accelerometer path gain.
     healthy : bool
         No order family above its floor after calibration (:func:`gear_model.analysis.residual.family_chi2`).
-    words : list of str
+    summary : list of str
     n_replays : int
     """
 
@@ -346,7 +346,7 @@ class Calibration:
     torque_covariance: np.ndarray
     accel_gain_sd: float
     healthy: bool
-    words: list
+    summary: list
     conditions: list = field(default_factory=list)
     n_replays: int = 0
     discrepancy: dict = field(default_factory=dict)
@@ -383,7 +383,7 @@ class Calibration:
             'residual_to_floor_before': self.before.ratio, 'residual_to_floor_after': self.after.ratio,
             'families_above_floor': [f for f in self.families if f['above_floor']],
             'tolerance': self.tolerance, 'accel_gain_sd': self.accel_gain_sd, 'healthy': self.healthy,
-            'mesh_phase_rad': self.after.mesh_phase_rad, 'words': self.words, 'n_replays': self.n_replays,
+            'mesh_phase_rad': self.after.mesh_phase_rad, 'summary': self.summary, 'n_replays': self.n_replays,
             'discrepancy': discrepancy_section(self.discrepancy), 'forms': self.forms,
         }
 
@@ -461,13 +461,13 @@ def calibrate(measurement, model, chain, parameters=PARAMETERS, max_nfev=20, win
     cov = _torque_covariance(final, fitted, free)
     cal = Calibration(model=cal_model, chain=cal_chain, estimates=estimates, correlation=final.correlation,
                       before=before, after=after, families=families, tolerance=tolerance, torque_covariance=cov,
-                      accel_gain_sd=float(gain_sd / gain), healthy=healthy, words=[], conditions=list(comparison.spans['full']),
+                      accel_gain_sd=float(gain_sd / gain), healthy=healthy, summary=[], conditions=list(comparison.spans['full']),
                       n_replays=comparison.n_replays + judged.n_replays, discrepancy=discrepancy, forms=forms)
     if not any(t.accel_used for t in comparison.residuals['full'].targets):
         for e in estimates:
             if e['key'].startswith('accelerometer.'):
                 e['identified_by'] = ACCEL_SATURATED
-    cal.words = _words(cal, measurement) + list(comparison.warnings)
+    cal.summary = _summary(cal, measurement) + list(comparison.warnings)
     return cal
 
 
@@ -619,7 +619,7 @@ def _mode_start(residual, fitted, values=None):
     return min(trials + [(residual.total_cost(start), start)], key=lambda t: t[0])[1]
 
 
-def _words(cal, measurement):
+def _summary(cal, measurement):
     """What the calibration found, in words."""
     words = ['residual / floor %.2f before, %.2f after calibration on %d condition(s) (%s)' % (
         cal.before.ratio, cal.after.ratio, len(cal.conditions),

@@ -22,14 +22,15 @@ import numpy as np
 
 from gear_model.analysis import signals as an
 from gear_model.analysis.calibration import settings_of
+from gear_model.analysis.condition_indicators import shaft_indicators
 from gear_model.physics.dynamics import static_rolling_state
 from gear_model.physics.parameters import ParameterError, default_config_path
-from gear_model.analysis.replay import ANGLE_LOCK_LIMIT_RAD, angle_lock_words
-from gear_model.analysis.residual import Comparison
-from gear_model.analysis.signature import DTE_MESH_HARMONICS
+from gear_model.analysis.replay import ANGLE_LOCK_LIMIT_RAD, angle_lock_warning
+from gear_model.analysis.residual import SATURATION_LIMIT, Comparison
+from gear_model.analysis.signature import DTE_MESH_HARMONICS, measured_signature
 
 __all__ = ['ConditionResult', 'CompareResult', 'compare', 'compare_history', 'default_model_path',
-           'comparison_for', 'tsa_of_orders', 'rest_dte_m']
+           'comparison_for', 'tsa_of_orders', 'rest_dte_m', 'signature_indicators', 'measured_condition_indicators']
 
 
 def default_model_path():
@@ -79,13 +80,13 @@ class ConditionResult:
     orders: list
     accel_orders: list
     split: dict
-    words: str
+    summary: str
     measured_tsa: dict = field(default_factory=dict)
     model_tsa: dict = field(default_factory=dict)
 
     def to_json(self):
         d = dict(self.metrics)
-        d.update(orders=self.orders, accel_orders=self.accel_orders, split=self.split, words=self.words)
+        d.update(orders=self.orders, accel_orders=self.accel_orders, split=self.split, summary=self.summary)
         return d
 
 
@@ -112,6 +113,32 @@ def _order_rows(measured, model, g, residual_energy, unit):
 
 def _rms(values):
     return math.sqrt(0.5 * sum(float(np.sum(np.abs(v) ** 2)) for v in values))
+
+
+def signature_indicators(signature, accel_used=True, reference_variance=None):
+    """``{'<signal>_<shaft>': {indicator: value}}`` of a measured signature's DTE and acceleration TSAs
+    (:mod:`gear_model.analysis.condition_indicators`); without the acceleration when it is not used
+    (a saturated accelerometer). ``reference_variance``: for NA4, as :func:`shaft_indicators`."""
+    tsas = {'dte': signature.dte, 'accel': signature.accel} if accel_used else {'dte': signature.dte}
+    return {k: v.as_dict() for k, v in
+            shaft_indicators(tsas, signature.z1, signature.z2, reference_variance).items()}
+
+
+def measured_condition_indicators(measurement, geometry, reference_variance=None):
+    """The condition indicators of each steady condition of a measurement, no model needed.
+
+    Returns
+    -------
+    list of (Segment, dict)
+        Per condition, :func:`signature_indicators` of its measured signature.
+    """
+    segments, _ = measurement.steady_segments(geometry)
+    out = []
+    for seg in segments:
+        sig = measured_signature(measurement, measurement.segment_slice(seg), geometry)
+        used = measurement.accel_saturation(seg)[0] <= SATURATION_LIMIT
+        out.append((seg, signature_indicators(sig, used, reference_variance)))
+    return out
 
 
 def _condition(comparison, evaluation, index, detail, dte_mean_known):
@@ -152,6 +179,7 @@ def _condition(comparison, evaluation, index, detail, dte_mean_known):
         'loss_torque_measured_nm': loss_meas, 'loss_torque_model_nm': evaluation.loss_torque_nm[index],
         'loss_torque_sd_nm': t.torque_sd_nm,
         'replay_pinion_angle_error_rms_rad': lock_rad, 'replay_angle_locked': lock_rad <= ANGLE_LOCK_LIMIT_RAD,
+        'condition_indicators': signature_indicators(sig, t.accel_used),
     }
     full = {'pinion': g.z1 * 32 + 1, 'wheel': g.z2 * 32 + 1}
     spectra = {label: {sh: _full_spectrum(sig.orders[sh], src[signal, sh], full[sh]) for sh in ('pinion', 'wheel')}
@@ -193,7 +221,7 @@ def _condition(comparison, evaluation, index, detail, dte_mean_known):
                      '%.4f rad)' % evaluation.mesh_phase_rad)
     words.append('loss torque %.3f N m measured vs %.3f N m model (+- %.3f)' % (
         loss_meas, evaluation.loss_torque_nm[index], t.torque_sd_nm))
-    lock = angle_lock_words(lock_rad, g.z1)
+    lock = angle_lock_warning(lock_rad, g.z1)
     if lock:
         words.append(lock)
     model_tsa = {k: v for k, v in tsa['model'].items()}
@@ -208,7 +236,7 @@ class CompareResult:
     conditions: list
     effects: tuple
     warnings: list
-    words: list
+    summary: list
     chain_source: str = ''
     mesh_phase_rad: float = 0.0
 
@@ -242,10 +270,10 @@ class CompareResult:
                                     'accel_rms_error_m_s2': c.metrics['accel_rms_error_m_s2']}
                                    for c in self.conditions],
             'dte_rms_error_m': self.dte_rms_error_m, 'accel_rms_error_m_s2': self.accel_rms_error_m_s2,
-            'words': list(self.words), 'warnings': list(self.warnings)}
+            'summary': list(self.summary), 'warnings': list(self.warnings)}
 
 
-def _operating_point_words(conditions):
+def _operating_point_summary(conditions):
     """The error by operating point, and how it scales with load at one speed."""
     if len(conditions) < 2:
         return []
@@ -289,9 +317,9 @@ def compare(measurement, model, chain, segments=None, comparison=None):
     conditions = [_condition(comparison, evaluation, i, details[i], measurement.dte_mean_known)
                   for i in range(len(comparison.spans['full']))]
     locks = [d['angle_error_rms_rad'] for d in details]
-    words = [c.words for c in conditions] + _operating_point_words(conditions)
+    words = [c.summary for c in conditions] + _operating_point_summary(conditions)
     warnings = list(measurement.warnings) + list(comparison.warnings)
-    warnings += [angle_lock_words(lock, comparison.geometry.z1) for lock in locks if lock > ANGLE_LOCK_LIMIT_RAD]
+    warnings += [angle_lock_warning(lock, comparison.geometry.z1) for lock in locks if lock > ANGLE_LOCK_LIMIT_RAD]
     return CompareResult(conditions, model.effect_names, warnings, words, chain.source, evaluation.mesh_phase_rad)
 
 

@@ -170,7 +170,7 @@ class Diagnosis:
     verdict: dict
     residual_to_floor_ratio: float
     families: tuple
-    words: str
+    summary: str
     warnings: tuple = ()
     n_simulations: int = 0
     mesh_phase_rad: float = 0.0
@@ -188,7 +188,7 @@ class Diagnosis:
             'residual_to_floor_ratio': round(float(self.residual_to_floor_ratio), 4),
             'families_above_floor': [f for f in self.families if f['above_floor']],
             'candidates': [dict(rank=i + 1, **c.to_json()) for i, c in enumerate(self.candidates)],
-            'verdict': self.verdict, 'words': self.words, 'warnings': list(self.warnings),
+            'verdict': self.verdict, 'summary': self.summary, 'warnings': list(self.warnings),
             'mesh_phase_rad': self.mesh_phase_rad, 'settings': self.settings,
             'n_simulations': self.n_simulations,
         }
@@ -350,6 +350,7 @@ class _Problem:
 
     def __init__(self, measurement, model, chain, settings, fit_wheel_revolutions):
         self.model = model
+        self.settings = settings
         self.chain = chain
         self.comparison = Comparison(measurement, model, chain, settings['tolerance'], settings['accel_gain_sd'],
                                      settings['torque_covariance'], fit_wheel_revolutions,
@@ -542,44 +543,67 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     -------
     Diagnosis
     """
+    _check_fit_window(fit_wheel_revolutions)
+    settings = settings_of(model)
+    problem = _Problem(measurement, model, chain, settings, fit_wheel_revolutions)
+    comparison = problem.comparison
+    base_eval = comparison.evaluate(model)[0]
+    null = _fit_null(problem)
+    if hypotheses is None:
+        hypotheses = effect_hypotheses(model) + [recalibration_hypothesis(model, chain)]
+    candidates, replays = _candidates(problem, hypotheses, null, _errors(base_eval, len(comparison.spans['full'])),
+                                      _workers(workers))
+    verdict = _verdict_of(candidates, null, comparison, settings)
+    return _diagnosis(measurement, problem, base_eval, null, candidates, verdict, comparison.n_replays + replays)
+
+
+def _check_fit_window(fit_wheel_revolutions):
     if isinstance(fit_wheel_revolutions, bool) or not isinstance(fit_wheel_revolutions, int) \
             or fit_wheel_revolutions < 2:
         raise ParameterError('fit_wheel_revolutions', fit_wheel_revolutions,
                              'an integer >= 2 (wheel revolutions per fit window, default %d)'
                              % FIT_WHEEL_REVOLUTIONS)
-    settings = settings_of(model)
-    problem = _Problem(measurement, model, chain, settings, fit_wheel_revolutions)
+
+
+def _candidates(problem, hypotheses, null, before, workers):
+    """Every hypothesis swept, the promising ones refined (in ``workers`` processes), each with its
+    evidence: ``(candidates, replays run in the workers)``, refined first, by delta BIC."""
     comparison = problem.comparison
-    n_cond = len(comparison.spans['full'])
-    base_eval = comparison.evaluate(model)[0]
-    before = _errors(base_eval, n_cond)
-    null = _fit_null(problem)
-    if hypotheses is None:
-        hypotheses = effect_hypotheses(model) + [recalibration_hypothesis(model, chain)]
-    workers = _workers(workers)
     swept, replays = _sweep(problem, hypotheses, null, workers)
     refined = _chosen_for_refinement(swept, null)
-    judge = _Judge(problem, null, before, _floors(comparison), n_cond)
+    judge = _Judge(problem, null, before, _floors(comparison), len(comparison.spans['full']))
     chosen = [item for item in swept if item[1].name in refined]
     results, forked = _in_workers(_refine_task, dict(judge=judge, chosen=chosen), len(chosen), workers)
     candidates = [c for c, _ in results] + [judge.swept(h, values, cost, n_sweep)
                                              for cost, h, values, n_sweep in swept if h.name not in refined]
     replays += sum(n for _, n in results) if forked else 0
     candidates.sort(key=lambda c: (not c.refined, -c.delta_bic))
-    candidates = [replace(c, evidence=_evidence(c, hypotheses, comparison)) for c in candidates]
-    families = list(null.families)
-    verdict = _verdict(candidates, families, settings)
+    return [replace(c, evidence=_evidence(c, hypotheses, comparison)) for c in candidates], replays
+
+
+def _verdict_of(candidates, null, comparison, settings):
+    """The verdict, with pointers to where the residual sits when no candidate explains it."""
+    verdict = _verdict(candidates, list(null.families), settings)
     if verdict['kind'] == 'unexplained':
-        verdict = _pointers(verdict, residual_map.locate(null.evaluation, comparison, families), candidates)
-    conditions = tuple(_condition_row(comparison, base_eval, null.evaluation, i) for i in range(n_cond))
-    words = _words(comparison, null.evaluation, families, verdict, measurement)
+        verdict = _pointers(verdict, residual_map.locate(null.evaluation, comparison, list(null.families)),
+                            candidates)
+    return verdict
+
+
+def _diagnosis(measurement, problem, base_eval, null, candidates, verdict, n_simulations):
+    """The :class:`Diagnosis` of the steps' results."""
+    comparison, settings = problem.comparison, problem.settings
+    families = list(null.families)
+    conditions = tuple(_condition_row(comparison, base_eval, null.evaluation, i)
+                       for i in range(len(comparison.spans['full'])))
     return Diagnosis(conditions=conditions, candidates=tuple(candidates), verdict=verdict,
-                     residual_to_floor_ratio=null.evaluation.ratio, families=tuple(families), words=words,
+                     residual_to_floor_ratio=null.evaluation.ratio, families=tuple(families),
+                     summary=_summary(comparison, null.evaluation, families, verdict, measurement),
                      warnings=tuple(measurement.warnings) + tuple(comparison.warnings),
-                     n_simulations=comparison.n_replays + replays,
+                     n_simulations=n_simulations,
                      mesh_phase_rad=_verdict_mesh_phase(candidates, verdict, null.evaluation),
                      settings={'calibrated': settings['calibrated'], 'tolerance': settings['tolerance'],
-                               'accel_gain_sd': settings['accel_gain_sd'], 'chain': chain.source,
+                               'accel_gain_sd': settings['accel_gain_sd'], 'chain': problem.chain.source,
                                'open_forms': list(settings['open_forms']),
                                'discrepancy_floor': bool(settings['discrepancy'])})
 
@@ -840,7 +864,7 @@ def _verdict(candidates, families, settings):
     eligible = [c for c in candidates if c.refined and c.eligible]
     if eligible:
         best = max(eligible, key=lambda c: c.delta_bic)
-        remainder = _remainder_words(best)
+        remainder = _remainder_summary(best)
         if best.kind == 'calibration':
             return {'kind': 'calibration_error', 'effect': best.name,
                     'explained_fraction': best.judged['signature_explained'], 'remainder': remainder,
@@ -867,7 +891,7 @@ def _verdict(candidates, families, settings):
 _ERROR_NAMES = {'dte_rms_m': ('DTE', 'm'), 'accel_rms_m_s2': ('acceleration', 'm/s^2')}
 
 
-def _remainder_words(candidate):
+def _remainder_summary(candidate):
     """What the verdict's candidate leaves: its share of its signature, the rest, the errors it raises."""
     judged = candidate.judged
     labels = judged['signature_families']
@@ -942,7 +966,7 @@ def _format_value(name, value, sd):
     return '%s = %.4g +- %.2g' % (name, value, sd)
 
 
-def _load_words(comparison, candidate, hypotheses):
+def _load_summary(comparison, candidate, hypotheses):
     """How the evidence depends on load: the load scaling check, or the one-load caveat."""
     loads = sorted({round(s.input_torque_nm, 1) for s in comparison.spans['full']})
     hyp = next(h for h in hypotheses if h.name == candidate.name)
@@ -980,7 +1004,7 @@ def _evidence(candidate, hypotheses, comparison):
     hyp = next(h for h in hypotheses if h.name == c.name)
     words.append('signature: %s%s' % (hyp.signature, '' if hyp.load_scaling is None else
                                       ' (load scaling: %s)' % hyp.load_scaling))
-    load = _load_words(comparison, c, hypotheses)
+    load = _load_summary(comparison, c, hypotheses)
     if load:
         words.append(load)
     return '; '.join(words)
@@ -1009,7 +1033,7 @@ def _why_not(candidate):
     return '; '.join(reasons)
 
 
-def _words(comparison, null_eval, families, verdict, measurement):
+def _summary(comparison, null_eval, families, verdict, measurement):
     """Where the residual is (families), the floor, and the verdict."""
     lines = []
     for i, seg in enumerate(comparison.spans['full']):

@@ -35,7 +35,7 @@ from gear_model.analysis import signals as an
 from gear_model.physics.dynamics import CHANNELS, PlantStepper
 from gear_model.physics.geometry import GearGeometry
 
-__all__ = ['Replay', 'replay', 'measured_loss_torque_nm', 'angle_lock_words', 'REFERENCE_BAND_WHEEL_ORDERS',
+__all__ = ['Replay', 'replay', 'measured_loss_torque_nm', 'angle_lock_warning', 'REFERENCE_BAND_WHEEL_ORDERS',
            'ANGLE_LOCK_LIMIT_RAD', 'PREROLL_S']
 
 #: Band of the speed reference and torque feed-forward, as a fraction of the wheel frequency.
@@ -171,7 +171,7 @@ def measured_loss_torque_nm(measurement, segment, chain, z1, z2):
     return float(np.mean(t_in) - np.mean(t_out) * z1 / z2)
 
 
-def angle_lock_words(angle_error_rms_rad, z1):
+def angle_lock_warning(angle_error_rms_rad, z1):
     """Warning text when a replay did not hold the encoder angle (else '')."""
     if angle_error_rms_rad <= ANGLE_LOCK_LIMIT_RAD:
         return ''

@@ -7,10 +7,11 @@ from collections import deque
 
 import numpy as np
 
+from gear_model.analysis.condition_indicators import shaft_indicators, with_na4_reference
 from gear_model.analysis.signals import (ENCODER_COUNTS_PER_REV, _band_edge_hz, _positive, amplitude_spectrum,
                                          describe_order_split, dominant_mesh_harmonic, dte_from_angles,
                                          dte_from_encoders, lowpass_zero_phase, mesh_frequency_estimate,
-                                         shaft_frequency_hz, shaft_tsa, split_energy_by_order)
+                                         shaft_frequency_hz, shaft_tsa, shaft_tsas, split_energy_by_order)
 from gear_model.physics.parameters import ParameterError
 
 __all__ = ['StreamingAnalyzer']
@@ -94,6 +95,8 @@ class StreamingAnalyzer:
             raise ParameterError('prediction_delay_s', prediction_delay_s, '0 <= delay < window_s=%g s' % window_s)
         self.prediction_delay_samples = int(round(prediction_delay_s * self.fs))
         self._accel_spectrum_cache = (None, None)
+        self._residual_variance_sum = {}       # NA4's reference: residual variances summed over the updates
+        self._indicator_updates = 0
 
     @property
     def newest_sample_ns(self):
@@ -136,7 +139,7 @@ class StreamingAnalyzer:
                            'pinion_frequency_hz', 'mesh_frequency_hz', 'mesh_frequency_from_encoder_hz',
                            'dominant_mesh_harmonic', 'residual_rms_m', 'residual_mean_m',
                            'window_s'), float('nan'))
-        m['residual_words'] = ''
+        m['residual_summary'] = ''
         t0, dte, f1 = self._filtered_dte()
         if dte is not None:
             m.update(dte_mean_m=float(dte.mean()), dte_rms_m=float(dte.std()), max_dte_m=float(dte.max()),
@@ -167,7 +170,7 @@ class StreamingAnalyzer:
         each one's angle), the split and the RMS as ``gear-bench compare``:
         ``residual_rms_m`` (mean removed), ``residual_mean_m`` (difference of
         the means: it holds the offset between the encoders' zero and the
-        model's DTE zero) and ``residual_words``.
+        model's DTE zero) and ``residual_summary``.
         """
         p0, pred = self._pred.window()
         _, enc = self._enc.window()
@@ -175,7 +178,7 @@ class StreamingAnalyzer:
             return
         n = enc.shape[0] - self.prediction_delay_samples
         if n < 64 or p0 > t0 or p0 + pred.shape[0] * self.period_ns < t0 + n * self.period_ns:
-            m['residual_words'] = 'waiting for predictions that cover the measured window'
+            m['residual_summary'] = 'waiting for predictions that cover the measured window'
             return
         j = (t0 - p0) // self.period_ns
         # fresh contiguous copies: the same numbers to the last digit whatever the ring layout
@@ -193,7 +196,50 @@ class StreamingAnalyzer:
         split = split_energy_by_order(dp, dw, self.z1, self.z2)
         m['residual_rms_m'] = float(np.sqrt(split.energy_total))
         m['residual_mean_m'] = float(dp.mean())
-        m['residual_words'] = describe_order_split(split)
+        m['residual_summary'] = describe_order_split(split)
+
+    def condition_indicators(self):
+        """Gear condition indicators of the window's DTE and acceleration TSAs, per shaft.
+
+        Over the span the encoder and accelerometer windows share (the DTE alone when the
+        accelerometer has none); NA4 against the mean residual variance of every update so far,
+        this one included (NA4's definition: the runs up to the current one are its reference).
+
+        Returns
+        -------
+        dict
+            ``'<signal>_<shaft>'`` -> :class:`gear_model.analysis.condition_indicators.ConditionIndicators`;
+            empty until the window holds a whole revolution of each shaft, turning forward.
+        """
+        t_enc, enc = self._enc.window()
+        t_acc, acc = self._acc.window()
+        if enc.shape[0] < 64:
+            return {}
+        start, stop = t_enc, t_enc + enc.shape[0] * self.period_ns
+        with_accel = acc.shape[0] >= 64
+        if with_accel:
+            start, stop = max(start, t_acc), min(stop, t_acc + acc.shape[0] * self.period_ns)
+            with_accel = stop - start >= 64 * self.period_ns
+            if not with_accel:
+                start, stop = t_enc, t_enc + enc.shape[0] * self.period_ns
+        e = enc[(start - t_enc) // self.period_ns:(stop - t_enc) // self.period_ns]
+        signals = {'dte': dte_from_encoders(e[:, 0], e[:, 1], self.rb1_m, self.rb2_m, self.counts_per_rev)}
+        if with_accel:
+            signals['accel'] = acc[(start - t_acc) // self.period_ns:(stop - t_acc) // self.period_ns, 0]
+        if self._pinion_frequency(e[:, 0]) <= 0:
+            return {}
+        t = np.arange(e.shape[0]) / self.fs
+        try:
+            tsas = shaft_tsas(t, e[:, 0], e[:, 1], list(signals.values()), self.fs, self.z1, self.z2,
+                              self.max_mesh_harmonic, counts_per_rev=self.counts_per_rev)
+        except ParameterError:      # less than a revolution of a shaft, or not turning forward throughout
+            return {}
+        current = shaft_indicators(dict(zip(signals, tsas)), self.z1, self.z2)
+        self._indicator_updates += 1
+        for key, ind in current.items():
+            self._residual_variance_sum[key] = self._residual_variance_sum.get(key, 0.0) + ind.residual_variance
+        return {key: with_na4_reference(ind, self._residual_variance_sum[key] / self._indicator_updates)
+                for key, ind in current.items()}
 
     def _accel_spectrum(self):
         """Amplitude spectrum of the accelerometer window (computed once per new block)."""

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from gear_model.physics.model import GearPairModel
-from gear_model.physics.parameters import ParameterError, default_config_path, load_parameters
+from gear_model.physics.parameters import ParameterError, ParameterRange, default_config_path, load_parameters
 
 __all__ = ['ServoDriveParameters', 'ServoDrive', 'DriveCommand',
            'BrakeParameters', 'MagneticPowderBrake', 'BrakeState',
@@ -49,10 +49,13 @@ def speed_reference_rad_s(speed_reference_rpm, enabled):
 
 def _check(name, value, low, high, unit):
     """Validated float in [low, high] or ParameterError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not low <= value <= high:
-        raise ParameterError(name, value, f'a number in [{low:g}, {high:g}] {unit}')
-    return float(value)
+    return float(ParameterRange(low, high, unit, name).check(name, value))
+
+
+def _check_ranges(obj):
+    """Check every field of ``obj`` that its class's ``RANGES`` bounds."""
+    for name, valid in obj.RANGES.items():
+        valid.check(name, getattr(obj, name))
 
 
 def _from_mapping(cls, mapping):
@@ -101,16 +104,21 @@ class ServoDriveParameters:
     stop_ramp_rate_rpm_per_s: float = 1200.0
     watchdog_timeout_s: float = 1.0
 
+    #: Valid range of each field (the servo_drive node declares its parameters from it).
+    RANGES = {
+        'max_speed_rpm': ParameterRange(1.0, 6000.0, 'rpm', 'interlock: highest setpoint'),
+        'rated_power_w': ParameterRange(1.0, 1e5, 'W', 'motor rated power'),
+        'peak_motor_torque_n_m': ParameterRange(0.01, 1e3, 'N m', 'motor peak torque'),
+        'torque_constant_n_m_per_a': ParameterRange(1e-3, 100.0, 'N m/A', 'motor torque constant'),
+        'reducer_ratio': ParameterRange(1.0, 1000.0, '-', 'servo reducer speed ratio'),
+        'reducer_efficiency': ParameterRange(0.1, 1.0, '-', 'reducer efficiency'),
+        'ramp_rate_rpm_per_s': ParameterRange(1.0, 1e5, 'rpm/s', 'setpoint ramp at the input shaft'),
+        'stop_ramp_rate_rpm_per_s': ParameterRange(1.0, 1e5, 'rpm/s', 'watchdog stop ramp'),
+        'watchdog_timeout_s': ParameterRange(0.01, 3600.0, 's', 'longest gap between setpoints'),
+    }
+
     def __post_init__(self):
-        _check('max_speed_rpm', self.max_speed_rpm, 1.0, 6000.0, 'rpm')
-        _check('rated_power_w', self.rated_power_w, 1.0, 1e5, 'W')
-        _check('peak_motor_torque_n_m', self.peak_motor_torque_n_m, 0.01, 1e3, 'N m')
-        _check('torque_constant_n_m_per_a', self.torque_constant_n_m_per_a, 1e-3, 100.0, 'N m/A')
-        _check('reducer_ratio', self.reducer_ratio, 1.0, 1000.0, '-')
-        _check('reducer_efficiency', self.reducer_efficiency, 0.1, 1.0, '-')
-        _check('ramp_rate_rpm_per_s', self.ramp_rate_rpm_per_s, 1.0, 1e5, 'rpm/s')
-        _check('stop_ramp_rate_rpm_per_s', self.stop_ramp_rate_rpm_per_s, 1.0, 1e5, 'rpm/s')
-        _check('watchdog_timeout_s', self.watchdog_timeout_s, 0.01, 3600.0, 's')
+        _check_ranges(self)
 
     @classmethod
     def from_mapping(cls, mapping):
@@ -351,13 +359,22 @@ class BrakeParameters:
     torque_ramp_rate_n_m_per_s: float = 20.0
     hysteresis_current_a: float = 0.002
 
+    #: Valid range of each field (the brake node declares its parameters from it).
+    RANGES = {
+        'rated_torque_n_m': ParameterRange(0.1, 1e4, 'N m', 'rated brake torque'),
+        'rated_current_a': ParameterRange(0.01, 100.0, 'A', 'excitation current at rated torque'),
+        'current_time_constant_s': ParameterRange(1e-4, 10.0, 's', 'current loop + coil time constant'),
+        'torque_time_constant_s': ParameterRange(1e-4, 10.0, 's', 'powder torque build-up time constant'),
+        'torque_ramp_rate_n_m_per_s': ParameterRange(0.01, 1e6, 'N m/s',
+                                                     'soft start/stop ramp of the wheel torque setpoint'),
+        'hysteresis_current_a': ParameterRange(0.0, 20.0, 'A', 'magnetisation hysteresis width',
+                                               note='at most 0.2 x rated_current_a'),
+    }
+
     def __post_init__(self):
-        _check('rated_torque_n_m', self.rated_torque_n_m, 0.1, 1e4, 'N m')
-        _check('rated_current_a', self.rated_current_a, 0.01, 100.0, 'A')
-        _check('current_time_constant_s', self.current_time_constant_s, 1e-4, 10.0, 's')
-        _check('torque_time_constant_s', self.torque_time_constant_s, 1e-4, 10.0, 's')
-        _check('torque_ramp_rate_n_m_per_s', self.torque_ramp_rate_n_m_per_s, 0.01, 1e6, 'N m/s')
-        _check('hysteresis_current_a', self.hysteresis_current_a, 0.0, 0.2 * self.rated_current_a, 'A')
+        _check_ranges(self)
+        self.RANGES['hysteresis_current_a'].check('hysteresis_current_a', self.hysteresis_current_a,
+                                                  high=0.2 * self.rated_current_a)
 
     @property
     def torque_per_current_n_m_per_a(self):

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from scipy import signal
 
-from gear_model.physics.parameters import ParameterError
+from gear_model.physics.parameters import ParameterError, ParameterRange
 
 __all__ = ['EncoderModel', 'TorqueMeterModel', 'AccelerometerModel', 'STANDARD_GRAVITY_M_S2']
 
@@ -24,10 +24,14 @@ _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 
 
 def _check(name, value, low, high, unit):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or not low <= value <= high:
-        raise ParameterError(name, value, f'a number in [{low:g}, {high:g}] {unit}')
-    return value
+    return ParameterRange(low, high, unit, name).check(name, value)
+
+
+def _check_ranges(ranges, values, highs=None):
+    """Check each of ``values`` ({name: value}) against ``ranges``; ``highs`` {name: bound} adds the
+    bounds that depend on the DAQ rate."""
+    for name, value in values.items():
+        ranges[name].check(name, value, high=(highs or {}).get(name))
 
 
 def _seed(value):
@@ -84,9 +88,12 @@ class EncoderModel:
 
     CHANNELS = ('pinion_counts[count]', 'wheel_counts[count]', 'pinion_angle[rad]', 'wheel_angle[rad]')
     SOURCES = ('pinion_angle[rad]', 'wheel_angle[rad]')
+    #: Valid range of each numeric parameter (the encoders node declares its parameters from it).
+    RANGES = {'pulses_per_rev': ParameterRange(1, 10_000_000, '1/rev', 'encoder lines per revolution',
+                                               integer=True)}
 
     def __init__(self, pulses_per_rev=3600, quadrature_factor=4):
-        _check('pulses_per_rev', pulses_per_rev, 1, 1e7, 'lines/rev')
+        _check_ranges(self.RANGES, {'pulses_per_rev': pulses_per_rev})
         if quadrature_factor not in (1, 2, 4):
             raise ParameterError('quadrature_factor', quadrature_factor, 'one of 1, 2, 4 edges per line')
         self.counts_per_rev = int(pulses_per_rev) * int(quadrature_factor)
@@ -145,23 +152,36 @@ class TorqueMeterModel:
     KEYS = ('input_bandwidth_hz', 'output_bandwidth_hz', 'input_noise_std_n_m', 'output_noise_std_n_m',
             'input_offset_n_m', 'output_offset_n_m', 'input_gain', 'output_gain', 'speed_bandwidth_hz',
             'speed_resolution_rpm', 'seed')
+    _NYQUIST = 'below the DAQ Nyquist frequency'
+    #: Valid range of each numeric parameter (the torque_meters node declares its parameters from it).
+    RANGES = {
+        'input_bandwidth_hz': ParameterRange(0.01, 25_000.0, 'Hz', 'input torque channel -3 dB frequency',
+                                             note=_NYQUIST),
+        'output_bandwidth_hz': ParameterRange(0.01, 25_000.0, 'Hz', 'output torque channel -3 dB frequency',
+                                              note=_NYQUIST),
+        'input_noise_std_n_m': ParameterRange(0.0, 100.0, 'N m', 'input torque white noise std'),
+        'output_noise_std_n_m': ParameterRange(0.0, 100.0, 'N m', 'output torque white noise std'),
+        'input_offset_n_m': ParameterRange(-100.0, 100.0, 'N m', 'input torque zero offset'),
+        'output_offset_n_m': ParameterRange(-100.0, 100.0, 'N m', 'output torque zero offset'),
+        'input_gain': ParameterRange(0.5, 2.0, '-', 'input torque span: measured / true'),
+        'output_gain': ParameterRange(0.5, 2.0, '-', 'output torque span: measured / true'),
+        'speed_bandwidth_hz': ParameterRange(0.01, 25_000.0, 'Hz', 'speed channels -3 dB frequency',
+                                             note=_NYQUIST),
+        'speed_resolution_rpm': ParameterRange(0.0, 100.0, 'rpm', 'speed quantization step', note='0 = none'),
+    }
 
     def __init__(self, sample_rate_hz=50_000, input_bandwidth_hz=500.0, output_bandwidth_hz=500.0,
                  input_noise_std_n_m=0.005, output_noise_std_n_m=0.01, input_offset_n_m=0.01,
                  output_offset_n_m=-0.02, input_gain=1.0, output_gain=1.0, speed_bandwidth_hz=100.0,
                  speed_resolution_rpm=0.1, seed=1):
         nyquist = 0.5 * _check('sample_rate_hz', sample_rate_hz, 1.0, 1e7, 'Hz')
-        for name, value in (('input_bandwidth_hz', input_bandwidth_hz),
-                            ('output_bandwidth_hz', output_bandwidth_hz),
-                            ('speed_bandwidth_hz', speed_bandwidth_hz)):
-            _check(name, value, 0.01, nyquist, 'Hz (below the DAQ Nyquist frequency)')
-        _check('input_noise_std_n_m', input_noise_std_n_m, 0.0, 100.0, 'N m')
-        _check('output_noise_std_n_m', output_noise_std_n_m, 0.0, 100.0, 'N m')
-        _check('input_offset_n_m', input_offset_n_m, -100.0, 100.0, 'N m')
-        _check('output_offset_n_m', output_offset_n_m, -100.0, 100.0, 'N m')
-        _check('input_gain', input_gain, 0.5, 2.0, '- (measured / true torque)')
-        _check('output_gain', output_gain, 0.5, 2.0, '- (measured / true torque)')
-        _check('speed_resolution_rpm', speed_resolution_rpm, 0.0, 100.0, 'rpm (0 = no rounding)')
+        _check_ranges(self.RANGES, {
+            'input_bandwidth_hz': input_bandwidth_hz, 'output_bandwidth_hz': output_bandwidth_hz,
+            'input_noise_std_n_m': input_noise_std_n_m, 'output_noise_std_n_m': output_noise_std_n_m,
+            'input_offset_n_m': input_offset_n_m, 'output_offset_n_m': output_offset_n_m,
+            'input_gain': input_gain, 'output_gain': output_gain, 'speed_bandwidth_hz': speed_bandwidth_hz,
+            'speed_resolution_rpm': speed_resolution_rpm},
+            {name: nyquist for name in ('input_bandwidth_hz', 'output_bandwidth_hz', 'speed_bandwidth_hz')})
         self.noise_std_n_m = np.array([input_noise_std_n_m, output_noise_std_n_m], dtype=float)
         self.offset_n_m = np.array([input_offset_n_m, output_offset_n_m], dtype=float)
         self.gain = np.array([input_gain, output_gain], dtype=float)
@@ -258,6 +278,22 @@ class AccelerometerModel:
     #: response -> the plant channel the seat is excited by.
     RESPONSES = {'relative_acceleration': 'dte_accel[m/s^2]', 'mesh_deflection': 'deflection_accel[m/s^2]'}
     SAMPLINGS = ('two_sample_mean', 'point')
+    _MODE = 'below 0.4 x the DAQ rate'
+    #: Valid range of each numeric parameter (the accelerometer node declares its parameters from it).
+    RANGES = {
+        'sensitivity_v_per_g': ParameterRange(1e-4, 100.0, 'V/g', 'sensor sensitivity'),
+        'adc_range_v': ParameterRange(0.01, 100.0, 'V', 'DAQ input range +-'),
+        'adc_bits': ParameterRange(4, 32, 'bit', 'DAQ resolution', integer=True),
+        'loa_path_gain': ParameterRange(0.0, 100.0, '-', 'mesh -> bearing seat transmissibility, line of action'),
+        'x_path_gain': ParameterRange(0.0, 100.0, '-', 'mesh -> bearing seat transmissibility, x'),
+        'loa_resonance_hz': ParameterRange(1.0, 20_000.0, 'Hz', 'mounting-path mode, line of action', note=_MODE),
+        'x_resonance_hz': ParameterRange(1.0, 20_000.0, 'Hz', 'mounting-path mode, x', note=_MODE),
+        'loa_damping_ratio': ParameterRange(1e-3, 2.0, '-', 'mounting-path damping, line of action'),
+        'x_damping_ratio': ParameterRange(1e-3, 2.0, '-', 'mounting-path damping, x'),
+        'x_angle_from_loa_deg': ParameterRange(0.0, 90.0, 'deg', 'angle between x and the line of action'),
+        'structural_noise_std_m_s2': ParameterRange(0.0, 1e4, 'm/s^2', 'broadband structure-borne noise'),
+        'electrical_noise_std_v': ParameterRange(0.0, 10.0, 'V', 'sensor + cable noise'),
+    }
 
     def __init__(self, sample_rate_hz=50_000, sensitivity_v_per_g=0.1, adc_range_v=5.0, adc_bits=16,
                  loa_path_gain=0.1, x_path_gain=0.1, loa_resonance_hz=2600.0, x_resonance_hz=1900.0,
@@ -270,21 +306,16 @@ class AccelerometerModel:
             raise ParameterError('sampling', sampling, 'one of ' + ', '.join(repr(r) for r in self.SAMPLINGS))
         self.response, self.sampling = response, sampling
         self.source = self.RESPONSES[response]
-        nyquist = 0.5 * _check('sample_rate_hz', sample_rate_hz, 1.0, 1e7, 'Hz')
-        self.sensitivity_v_per_g = _check('sensitivity_v_per_g', sensitivity_v_per_g, 1e-4, 100.0, 'V/g')
-        self.adc_range_v = _check('adc_range_v', adc_range_v, 0.01, 100.0, 'V')
-        if isinstance(adc_bits, bool) or not isinstance(adc_bits, int) or not 4 <= adc_bits <= 32:
-            raise ParameterError('adc_bits', adc_bits, 'an integer in [4, 32] bits')
-        for name, value in (('loa_path_gain', loa_path_gain), ('x_path_gain', x_path_gain)):
-            _check(name, value, 0.0, 100.0, '-')
-        for name, value in (('loa_resonance_hz', loa_resonance_hz), ('x_resonance_hz', x_resonance_hz)):
-            _check(name, value, 1.0, 0.4 * 2 * nyquist, 'Hz (below 0.4 x the DAQ rate)')
-        for name, value in (('loa_damping_ratio', loa_damping_ratio), ('x_damping_ratio', x_damping_ratio)):
-            _check(name, value, 1e-3, 2.0, '-')
-        _check('x_angle_from_loa_deg', x_angle_from_loa_deg, 0.0, 90.0, 'deg')
-        self.structural_noise_std_m_s2 = _check('structural_noise_std_m_s2', structural_noise_std_m_s2,
-                                                0.0, 1e4, 'm/s^2')
-        self.electrical_noise_std_v = _check('electrical_noise_std_v', electrical_noise_std_v, 0.0, 10.0, 'V')
+        sample_rate_hz = _check('sample_rate_hz', sample_rate_hz, 1.0, 1e7, 'Hz')
+        _check_ranges(self.RANGES, {
+            'sensitivity_v_per_g': sensitivity_v_per_g, 'adc_range_v': adc_range_v, 'adc_bits': adc_bits,
+            'loa_path_gain': loa_path_gain, 'x_path_gain': x_path_gain, 'loa_resonance_hz': loa_resonance_hz,
+            'x_resonance_hz': x_resonance_hz, 'loa_damping_ratio': loa_damping_ratio,
+            'x_damping_ratio': x_damping_ratio, 'x_angle_from_loa_deg': x_angle_from_loa_deg,
+            'structural_noise_std_m_s2': structural_noise_std_m_s2, 'electrical_noise_std_v': electrical_noise_std_v},
+            {'loa_resonance_hz': 0.4 * sample_rate_hz, 'x_resonance_hz': 0.4 * sample_rate_hz})
+        self.sensitivity_v_per_g, self.adc_range_v = sensitivity_v_per_g, adc_range_v
+        self.structural_noise_std_m_s2, self.electrical_noise_std_v = structural_noise_std_m_s2, electrical_noise_std_v
         self.lsb_v = 2.0 * adc_range_v / 2 ** adc_bits
         self.x_projection = math.cos(math.radians(x_angle_from_loa_deg))
         self.source_gains = (loa_path_gain, x_path_gain * self.x_projection)

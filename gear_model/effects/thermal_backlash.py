@@ -1,5 +1,5 @@
 """Effect ``thermal_backlash``: backlash change of the warm gears (Eq. 26)."""
-from gear_model.physics.backlash import actual_backlash_m, thermal_backlash_change_m
+from gear_model.physics.clearance import actual_backlash_m, thermal_backlash_change_m
 from gear_model.effects.base import Effect
 
 
@@ -7,10 +7,10 @@ class ThermalBacklash(Effect):
     """Thermal change delta_b of the backlash, b_act = b + delta_b (Eq. 26).
 
     The temperature rise dT = T_root - T_ambient of Eq. 1 at the operating point
-    expands both gears. The model uses :func:`gear_model.physics.backlash.thermal_backlash_change_m`:
+    expands both gears. The model uses :func:`gear_model.physics.clearance.thermal_backlash_change_m`:
     at a fixed centre distance the warm teeth *close* the backlash,
     delta_b = -2 sin(alpha_w) dT (lambda1 r1 + lambda2 r2) (the printed Eq. 26 has the
-    opposite sign, see gear_model/physics/backlash.py and docs/assumptions.md). A backlash
+    opposite sign, see gear_model.physics.clearance.py and docs/assumptions.md). A backlash
     closed to <= 0 (jammed gears) is refused with ParameterError. Needs ``backlash``.
     """
 

@@ -20,8 +20,7 @@ import numpy as np
 
 from gear_model.physics.geometry import GearGeometry
 from gear_model.physics.materials import operating_temperature
-from gear_model.physics.offline_meshing import offline_meshing as real_contact_path
-from gear_model.physics.offline_meshing import ramp_profile
+from gear_model.physics.contact_extension import ramp_profile, real_contact_path
 from gear_model.physics.parameters import ParameterError
 from gear_model.physics.stiffness import pair_stiffness_n_m, pair_stiffness_terms_n_m
 

@@ -34,7 +34,7 @@ import yaml
 __all__ = [
     'ParameterError', 'GearParameters', 'MaterialParameters', 'TemperatureModel',
     'GearPairParameters', 'load_parameters', 'parameters_from_dict',
-    'default_config_path', 'undercut_limit_teeth', 'node_parameters', 'SENSOR_NODES',
+    'default_config_path', 'undercut_limit_teeth', 'node_parameters', 'SENSOR_NODES', 'ParameterRange',
 ]
 
 #: The sensor nodes whose parameters make the measurement chain (gear_model.bench.chain): the sections of
@@ -66,6 +66,57 @@ class ParameterError(ValueError):
 
     def __reduce__(self):
         return (type(self), (self.field, self.value, self.valid))
+
+
+@dataclass(frozen=True)
+class ParameterRange:
+    """The valid range of one numeric parameter of the bench: the one statement of it.
+
+    The bench classes check their fields with it, and a node declares its ROS
+    parameter from it (range and description, ``ros2 param describe``).
+
+    Parameters
+    ----------
+    low, high : float
+        Inclusive bounds, in ``unit``.
+    unit : str
+    description : str
+        What the parameter is (one line, without the unit).
+    note : str
+        What bounds it besides (another field, the DAQ rate); the check is given that bound.
+    integer : bool
+        An integer parameter.
+
+    >>> ParameterRange(1.0, 6000.0, 'rpm', 'interlock: highest setpoint').check('max_speed_rpm', 900.0)
+    900.0
+    >>> ParameterRange(1.0, 6000.0, 'rpm', 'interlock').check('max_speed_rpm', 7000.0)
+    Traceback (most recent call last):
+    ...
+    gear_model.physics.parameters.ParameterError: max_speed_rpm = 7000.0 is invalid: a number in [1, 6000] rpm
+    """
+
+    low: float
+    high: float
+    unit: str
+    description: str
+    note: str = ''
+    integer: bool = False
+
+    def check(self, name, value, high=None):
+        """``value`` if it is a number in [low, min(high, self.high)], else ParameterError naming ``name``."""
+        top = self.high if high is None else min(high, self.high)
+        kinds = numbers.Integral if self.integer else numbers.Real
+        if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value) \
+                or not self.low <= value <= top:
+            what = 'an integer' if self.integer else 'a number'
+            raise ParameterError(name, value, f'{what} in [{self.low:g}, {top:g}] {self.unit}'
+                                 + (f' ({self.note})' if self.note else ''))
+        return value
+
+    @property
+    def label(self):
+        """The node parameter's description: what it is, its unit and any further bound."""
+        return f'{self.description} [{self.unit}]' + (f', {self.note}' if self.note else '')
 
 
 def undercut_limit_teeth(addendum_coefficient, pressure_angle_rad):

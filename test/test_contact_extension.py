@@ -6,7 +6,7 @@ import pytest
 
 from gear_model.physics.geometry import GearGeometry
 from gear_model.physics.mesh import build_mesh_stiffness
-from gear_model.physics.offline_meshing import (contact_extensions_m, koffi_delta_s_fraction,
+from gear_model.physics.contact_extension import (contact_extensions_m, koffi_delta_s_fraction,
                                                 max_input_torque_nm,
                                                 premature_contact_wheel_angle_rad, ramp_profile)
 from gear_model.physics.parameters import ParameterError, load_parameters

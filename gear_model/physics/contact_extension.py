@@ -1,4 +1,6 @@
-"""Off-line meshing of the steel-POM pair: premature and extended contact.
+"""How far contact extends beyond A and B under load: the equations of off-line meshing.
+
+The effect that switches them on is :mod:`gear_model.effects.offline_meshing`.
 
 Sections 3.1-3.4 of the paper. Under load the soft POM teeth deflect so that
 contact starts before the theoretical start A (premature tip contact, PTC,
@@ -34,9 +36,9 @@ from scipy.optimize import brentq
 from gear_model.physics.materials import operating_temperature
 from gear_model.physics.parameters import ParameterError
 
-__all__ = ['OfflineMeshing', 'koffi_delta_s_fraction', 'contact_extensions_m',
+__all__ = ['RealContactPath', 'koffi_delta_s_fraction', 'contact_extensions_m',
            'premature_contact_wheel_angle_rad', 'extended_contact_pinion_angle_rad',
-           'offline_meshing', 'max_input_torque_nm', 'ramp_profile']
+           'real_contact_path', 'max_input_torque_nm', 'ramp_profile']
 
 PA_PER_PSI = 6894.757293168
 NEWTON_PER_LBF = 4.4482216152605
@@ -114,7 +116,7 @@ def extended_contact_pinion_angle_rad(geometry, delta_s1_m):
 
 
 @dataclass(frozen=True)
-class OfflineMeshing:
+class RealContactPath:
     """Real contact path of one operating point (sections 3.1-3.2).
 
     Attributes
@@ -146,7 +148,7 @@ class OfflineMeshing:
     contact_ratio_real: float
 
 
-def _offline_meshing_unchecked(geometry, input_torque_nm, pinion_modulus_pa, wheel_modulus_pa):
+def _real_contact_path_unchecked(geometry, input_torque_nm, pinion_modulus_pa, wheel_modulus_pa):
     soft = min(pinion_modulus_pa, wheel_modulus_pa)
     fraction = koffi_delta_s_fraction(input_torque_nm, geometry, soft)
     delta_s1, delta_s2 = contact_extensions_m(input_torque_nm, geometry, pinion_modulus_pa,
@@ -157,7 +159,7 @@ def _offline_meshing_unchecked(geometry, input_torque_nm, pinion_modulus_pa, whe
     theoretical = geometry.theoretical_engagement_rad
     engagement = ptc_pinion + theoretical + theta_1
     pitch = geometry.pinion_pitch_angle_rad
-    return OfflineMeshing(
+    return RealContactPath(
         delta_s_fraction=fraction, delta_s1_m=delta_s1, delta_s2_m=delta_s2,
         ptc_wheel_angle_rad=gamma, ptc_pinion_angle_rad=ptc_pinion,
         etc_pinion_angle_rad=theta_1, etc_wheel_angle_rad=theta_1 / geometry.gear_ratio,
@@ -169,7 +171,7 @@ def _real_contact_ratio(params, geometry, input_torque_nm, pinion_speed_rpm,
                         temperature_softening):
     temps = operating_temperature(params, input_torque_nm, pinion_speed_rpm,
                                   temperature_softening)
-    return _offline_meshing_unchecked(geometry, input_torque_nm, temps.pinion_modulus_pa,
+    return _real_contact_path_unchecked(geometry, input_torque_nm, temps.pinion_modulus_pa,
                                       temps.wheel_modulus_pa).contact_ratio_real
 
 
@@ -197,8 +199,8 @@ def max_input_torque_nm(params, geometry, pinion_speed_rpm, temperature_softenin
     return lower
 
 
-def offline_meshing(params, geometry, input_torque_nm, pinion_speed_rpm, pinion_modulus_pa,
-                    wheel_modulus_pa, temperature_softening=True):
+def real_contact_path(params, geometry, input_torque_nm, pinion_speed_rpm, pinion_modulus_pa,
+                      wheel_modulus_pa, temperature_softening=True):
     """Real contact path at one operating point, Eqs. (5)-(10).
 
     Parameters
@@ -219,7 +221,7 @@ def offline_meshing(params, geometry, input_torque_nm, pinion_speed_rpm, pinion_
         ``input_torque_nm`` whose real contact ratio reaches 2: the
         single/double-tooth superposition (Eq. 13) is no longer valid.
     """
-    result = _offline_meshing_unchecked(geometry, input_torque_nm, pinion_modulus_pa,
+    result = _real_contact_path_unchecked(geometry, input_torque_nm, pinion_modulus_pa,
                                         wheel_modulus_pa)
     if result.contact_ratio_real >= MAX_REAL_CONTACT_RATIO:
         limit = max_input_torque_nm(params, geometry, pinion_speed_rpm, temperature_softening)

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.physics.backlash import (actual_backlash_m, dead_zone, thermal_backlash_change_m,
+from gear_model.physics.clearance import (actual_backlash_m, dead_zone, thermal_backlash_change_m,
                                          thermal_backlash_increment_paper_m)
 from gear_model.physics.geometry import GearGeometry
 from gear_model.physics.parameters import ParameterError, load_parameters

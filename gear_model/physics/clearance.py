@@ -1,4 +1,7 @@
-"""Thermal backlash, Eq. (26), and the backlash dead zone, Eq. (29).
+"""The clearance between the flanks: thermal backlash, Eq. (26), and the backlash dead zone, Eq. (29).
+
+The effects that switch them on are :mod:`gear_model.effects.thermal_backlash` and
+:mod:`gear_model.effects.backlash`.
 
 The paper adds a thermal increment to the design backlash,
 b_act = b + delta_b, with Eq. (26) (after Chen et al.)
