@@ -17,7 +17,9 @@
     block_samples: 500           # samples per block (10 ms)
     speed_up: 1.0                # lockstep only: wall-clock pacing factor, 0 = as fast as possible
     duration_s: 0.0              # bench time after which integration stops [s], 0 = until shutdown
-    start_subscribers: ['truth/plant=5']   # gates before block 0: topic=minimum subscriber count
+    # gates before block 0 (topic=minimum subscriber count): the suite's, as the launch file and
+    # `gear-bench up` set them (gear_bench.launcher.start_gates), so no node misses block 0
+    start_subscribers: ['truth/plant=5', 'daq/encoders=1', 'daq/accel=1', 'daq/torque=1']
     start_settle_s: 0.5          # wait after the gates are met (DDS matching) [s, wall]
     operating_point_update_s: 0.5    # window of the running load/speed the stiffness follows [s]
     operating_point_tolerance: 0.05  # relative change that rebuilds stiffness + thermal backlash [-]

@@ -46,6 +46,8 @@ PROGRAM_NODES = ('gear_pair', 'servo_drive', 'brake')
 #: measured block topic (relative to the namespace) each node publishes
 BLOCK_TOPICS = {'servo_drive': 'drive/block', 'brake': 'brake/block', 'encoders': 'daq/encoders',
                 'torque_meters': 'daq/torque', 'accelerometer': 'daq/accel'}
+#: where the drive's and the brake's setpoints come from (Bench, `gear-bench up --setpoints`)
+SETPOINT_MODES = ('program', 'topic', 'external')
 #: setpoint topics the sequencer publishes in ``setpoints='topic'`` mode: drive [rpm], brake [N m]
 SETPOINT_TOPICS = ('drive/setpoint_rpm', 'brake/setpoint_nm')
 #: 50 Hz typed topic (relative to the namespace) of each sensor node: one message per 2 blocks
@@ -153,8 +155,9 @@ class Sequencer:
     """rclpy node (own context, own thread) following bench time through the scenario."""
 
     def __init__(self, namespace, scenario, duration_s, lockstep, publish_setpoints, block_period_ns,
-                 period_s=0.1, predictor_namespace=None):
+                 period_s=0.1, predictor_namespace=None, follow_program=True):
         self.scenario, self.duration_s, self.lockstep = scenario, duration_s, lockstep
+        self.follow_program = follow_program
         self.done = threading.Event()
         self.predictor_status = {}      # key -> value of the predictor's newest gear_pair/status
         self.bench_time_s = None
@@ -203,8 +206,8 @@ class Sequencer:
                 self._block_sub = None
             t = (time.time_ns() - self._plant_start_ns) * 1e-9
         self.bench_time_s = t
-        op = self.scenario.setpoint_at(t)
-        if op is not self.step:
+        op = self.scenario.setpoint_at(t) if self.follow_program else None
+        if self.follow_program and op is not self.step:
             self.step = op
             self.node.get_logger().info(
                 'bench time %.2f s: %s' % (t, 'program ended' if op is None else '%g rpm, %g N m input torque'
@@ -243,10 +246,14 @@ class Bench:
         Subset of :data:`SUITE` to run (default all).
     overrides : dict, optional
         ``{node: {parameter: value}}`` added after the params file.
-    setpoints : 'program' or 'topic'
+    setpoints : 'program', 'topic' or 'external'
         'program': drive, brake and plant run the scenario as their program
         (deterministic in lockstep); 'topic': the sequencer publishes the
-        setpoints on ``drive/setpoint_rpm`` and ``brake/setpoint_nm`` every 0.1 s.
+        setpoints on ``drive/setpoint_rpm`` and ``brake/setpoint_nm`` every 0.1 s;
+        'external': drive and brake follow only their setpoint topics, from any
+        node (a user's controller, ``ros2 topic pub``), nothing of the launcher
+        publishes them, and the run lasts until interrupted unless ``duration_s``
+        is given (the scenario still chooses the plant: its pair and hidden effects).
     storage : 'mcap' or 'sqlite3'
         Bag storage.
     log_dir : str, optional
@@ -262,8 +269,8 @@ class Bench:
                  log_dir=None, stop_timeout_s=10.0, predictor=None, effects_dirs=(), viewers=None):
         if not namespace.startswith('/'):
             raise BenchError('namespace %r: must start with / (e.g. /bench)' % namespace)
-        if setpoints not in ('program', 'topic'):
-            raise BenchError("setpoints %r: use 'program' or 'topic'" % setpoints)
+        if setpoints not in SETPOINT_MODES:
+            raise BenchError("setpoints %r: use one of %s" % (setpoints, ', '.join(map(repr, SETPOINT_MODES))))
         if duration_s is not None and not duration_s > 0:
             raise BenchError('duration %r s: must be > 0' % duration_s)
         if with_truth and not record:
@@ -285,7 +292,9 @@ class Bench:
                 raise BenchError('--effects-dir: %s' % exc) from None
         self.scenario_path = scenario_path(scenario)
         self.scenario = load_scenario(self.scenario_path)
-        self.duration_s = self.scenario.total_duration_s if duration_s is None else duration_s
+        if duration_s is None:
+            duration_s = float('inf') if setpoints == 'external' else self.scenario.total_duration_s
+        self.duration_s = duration_s
         self.record = os.path.abspath(record) if record else None
         if self.record and os.path.exists(self.record):
             raise BenchError('--record %s exists already; choose a new bag directory' % self.record)
@@ -396,7 +405,8 @@ class Bench:
         try:
             self.sequencer = Sequencer(self.namespace, self.scenario, self.duration_s, self.lockstep,
                                        self.setpoints == 'topic', self._block_period_ns(),
-                                       predictor_namespace=self.predictor_namespace if self.predictor else None)
+                                       predictor_namespace=self.predictor_namespace if self.predictor else None,
+                                       follow_program=self.setpoints != 'external')
             self._refuse_second_bench()
             if self.record:
                 self._spawn('recorder')

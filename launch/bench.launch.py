@@ -2,7 +2,10 @@
 
     ros2 launch gear_bench bench.launch.py scenario:=hidden_runout speed_up:=0 record:=true bag:=run1
 
-Arguments: scenario (name in share/gear_bench/config/scenarios), namespace,
+Arguments: scenario (name in share/gear_bench/config/scenarios: the plant, and the
+program of drive and brake), setpoints (program: drive and brake run the scenario's
+program; external: they follow only drive/setpoint_rpm, brake/setpoint_nm,
+brake/setpoint_a from any node, e.g. your controller or `ros2 topic pub`), namespace,
 speed_up ('' = real time; X = /clock lockstep at X, 0 = as fast as possible),
 record (true/false), bag (bag directory), with_truth (record <ns>/truth/**).
 The launch file does not end the run; stop it with Ctrl-C (launch sends SIGINT).
@@ -31,6 +34,9 @@ def _nodes(context):
     namespace = LaunchConfiguration('namespace').perform(context)
     speed_up = LaunchConfiguration('speed_up').perform(context)
     lockstep = speed_up != ''
+    setpoints = LaunchConfiguration('setpoints').perform(context)
+    if setpoints not in ('program', 'external'):
+        raise RuntimeError("setpoints %r: 'program' (the scenario's) or 'external' (topics only)" % setpoints)
     actions = []
     record = LaunchConfiguration('record').perform(context).lower() == 'true'
     with_truth = record and LaunchConfiguration('with_truth').perform(context).lower() == 'true'
@@ -43,7 +49,7 @@ def _nodes(context):
             sigterm_timeout='20'))
     for node in SUITE:
         overrides = {'use_sim_time': lockstep}
-        if node in PROGRAM_NODES:
+        if node in PROGRAM_NODES and (node == 'gear_pair' or setpoints == 'program'):
             overrides['scenario'] = scenario
         if node == 'gear_pair':
             overrides['start_subscribers'] = start_gates(SUITE, recorder=record, with_truth=with_truth)
@@ -58,6 +64,9 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('scenario', default_value='paper',
                               description='scenario name in share/gear_bench/config/scenarios'),
+        DeclareLaunchArgument('setpoints', default_value='program',
+                              description="program = drive and brake run the scenario's program; external = "
+                                          'they follow only their setpoint topics, from any node'),
         DeclareLaunchArgument('namespace', default_value='/bench', description='bench namespace'),
         DeclareLaunchArgument('speed_up', default_value='',
                               description="'' = real time; X = /clock lockstep at X (0 or max = as fast as possible)"),

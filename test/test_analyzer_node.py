@@ -248,3 +248,52 @@ def test_a_stalled_input_is_named_and_nothing_is_lost_when_it_resumes():
     status, values = final_metrics(received)
     assert int(values['dropped_blocks']) == 0 and int(values['ignored_blocks']) == 0, values
     assert status.level == DiagnosticStatus.OK, status.message
+
+
+def test_ros2_param_describe_shows_the_ranges_and_that_parameters_are_read_only():
+    """What `ros2 param describe /bench/analyzer window_s publish_period_blocks` asks: the node's
+    describe_parameters service, answered by the real process."""
+    from rcl_interfaces.srv import DescribeParameters
+    proc = start_analyzer()
+    rclpy.init()
+    node = rclpy.create_node('describer')
+    try:
+        client = node.create_client(DescribeParameters, '/bench/analyzer/describe_parameters')
+        assert client.wait_for_service(timeout_sec=30), proc.stderr.read() if proc.poll() is not None else ''
+        future = client.call_async(DescribeParameters.Request(names=['window_s', 'publish_period_blocks', 'gear_pair']))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+        window, period, gear_pair = future.result().descriptors
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    assert exited_cleanly('analyzer', proc.returncode, err), err
+    assert window.read_only and period.read_only and gear_pair.read_only
+    assert (window.floating_point_range[0].from_value, window.floating_point_range[0].to_value) == (0.05, 60.0)
+    assert (period.integer_range[0].from_value, period.integer_range[0].to_value) == (1, 50)
+    assert not gear_pair.floating_point_range and not gear_pair.integer_range
+    assert 'in [0.05, 60]' in window.additional_constraints and '[s]' in window.description
+
+
+def _metrics(**kw):
+    m = {'pinion_frequency_hz': 10.0, 'mesh_frequency_hz': 210.0, 'mesh_frequency_from_encoder_hz': 210.0,
+         'mesh_frequency_mismatch_pct': 0.0, 'mesh_frequency_tolerance_pct': 1.0}
+    m.update(kw)
+    return m
+
+
+def test_update_level_uses_the_speed_magnitude_and_flags_a_peak_off_the_mesh_frequency():
+    from gear_bench.nodes.analyzer import _level
+    from gear_bench.node_support.common import OK, WARN
+    assert _level(_metrics()) == (OK, 'ok')
+    level, text = _level(_metrics(pinion_frequency_hz=-3.04 / 60))      # a stopped bench creeping backward
+    assert level == WARN and 'backward (-3.04 rpm)' in text
+    level, text = _level(_metrics(pinion_frequency_hz=0.2 / 60))
+    assert level == WARN and 'not turning' in text
+    level, text = _level(_metrics(pinion_frequency_hz=float('nan')))
+    assert level == WARN and 'not turning' in text
+    # 143.6 Hz at 400 rpm (140 Hz from the encoders): another line, flagged
+    level, text = _level(_metrics(pinion_frequency_hz=400 / 60 / 1, mesh_frequency_hz=143.6,
+                                  mesh_frequency_from_encoder_hz=140.0, mesh_frequency_mismatch_pct=2.57))
+    assert level == WARN and '143.6 Hz is +2.6 %' in text

@@ -178,6 +178,46 @@ def test_a_sensor_stream_that_stops_for_half_a_second_is_named_stale_and_nothing
     assert analyzer_log.count('daq/accel came again') >= len(stalls), analyzer_log
 
 
+@pytest.mark.parametrize('node', ['gear_pair', 'analyzer'])
+def test_ctrl_c_while_a_node_still_imports_ends_it_cleanly_with_one_line(node):
+    """SIGINT 0.3 s after the start (its modules take 2-3 s to import): exit code 0, one line, no traceback
+    (what `ros2 launch` shows for every node when Ctrl-C comes in the first seconds)."""
+    proc = subprocess.Popen([sys.executable, '-m', 'gear_bench.nodes.' + node, '--ros-args', '-r', '__ns:=/early'],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, (proc.returncode, err)
+    assert 'Traceback' not in err and 'KeyboardInterrupt' not in err, err
+    assert err.strip() == 'stopped by SIGINT while starting, before the node was up', err
+
+
+def test_a_plant_that_falls_behind_real_time_says_so_and_a_healthy_start_does_not(tmp_path):
+    """gear_pair stopped for 0.3 s: its blocks come late, and gear_pair/status says "lagging" with the
+    overruns; its first second (start-up, counted apart) raises no WARN."""
+    up = Up(tmp_path, '--duration', '5', '--record', str(tmp_path / 'up_bag'))
+    pids = up.wait_started()
+    up.wait_recorded(250)
+    os.kill(pids['gear_pair'], signal.SIGSTOP)
+    time.sleep(0.3)
+    os.kill(pids['gear_pair'], signal.SIGCONT)
+    rc, out, err = up.finish()
+    assert rc == 0, out + err
+    statuses = []
+    with AnyReader([Path(up.bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
+        conns = [c for c in r.connections if c.topic == '/bench/gear_pair/status']
+        for conn, _, raw in r.messages(connections=conns):
+            st = r.deserialize(raw, conn.msgtype).status[0]
+            statuses.append((int({kv.key: kv.value for kv in st.values}['blocks']), st))
+    start = [st for blocks, st in statuses if 0 < blocks <= 100]
+    assert start and not any(st.message.startswith('lagging') for st in start), [st.message for st in start]
+    behind = [st for blocks, st in statuses if blocks > 250 and st.message.startswith('lagging')]
+    assert behind and all(st.level == 1 for st in behind), [st.message for _, st in statuses]
+    assert any(' 0 overrun' not in st.message for st in behind), [st.message for st in behind]
+    last = {kv.key: kv.value for kv in statuses[-1][1].values}
+    assert int(last['overruns']) >= 1 + int(last['startup_overruns'])
+
+
 # ----------------------------------------------------------------------------- a second bench
 
 def test_a_second_bench_on_the_same_namespace_is_refused_naming_the_other_bench(tmp_path):

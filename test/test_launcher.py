@@ -6,6 +6,7 @@ import sys
 import warnings
 
 import pytest
+import yaml
 
 from gear_bench import launcher
 from gear_bench.launcher import Bench, BenchError
@@ -50,6 +51,12 @@ def test_commands_carry_params_file_namespace_and_run_overrides(tmp_path):
     assert 'bag_path:=%s' % (tmp_path / 'bag') in rec and 'record_truth:=true' in rec
     assert 'scenario:=' + bench.scenario_path in bench.command('servo_drive')
     assert not any(a.startswith('scenario:=') for a in Bench(setpoints='topic').command('brake'))
+    external = Bench(setpoints='external')
+    assert not any(a.startswith('scenario:=') for n in ('brake', 'servo_drive') for a in external.command(n))
+    assert any(a.startswith('scenario:=') for a in external.command('gear_pair'))
+    assert external.duration_s == float('inf') and Bench(setpoints='external', duration_s=3).duration_s == 3
+    with pytest.raises(BenchError, match="setpoints 'plc'"):
+        Bench(setpoints='plc')
     assert not any(a.startswith('use_sim_time') for a in Bench().command('encoders'))
     assert "start_subscribers:=['truth/plant=2']" in Bench(nodes=['servo_drive', 'brake']).command('gear_pair')
     with_predictor = Bench(record='b', predictor=os.path.join(REPO, 'config', 'models', 'paper.yaml'))
@@ -66,6 +73,18 @@ def test_commands_carry_params_file_namespace_and_run_overrides(tmp_path):
         Bench(with_truth=True)
     with pytest.raises(BenchError, match="node 'plc' is not in the suite"):
         Bench(nodes=['plc'])
+
+
+def test_ros2_run_with_the_params_file_gets_the_launch_files_start_gates():
+    """`ros2 run gear_bench gear_pair --ros-args --params-file config/bench.yaml` gates its start as the
+    launch file and `gear-bench up` do (the suite's start_gates), and so does the parameter's default."""
+    from gear_bench.launcher import SUITE, start_gates
+    from gear_bench.nodes.gear_pair import PARAMETERS
+    with open(os.path.join(REPO, 'config', 'bench.yaml')) as f:
+        params = yaml.safe_load(f)['/**/gear_pair']['ros__parameters']
+    assert params['start_subscribers'] == start_gates(SUITE)
+    (spec,) = [p for p in PARAMETERS if p.name == 'start_subscribers']
+    assert spec.default == start_gates(SUITE)
 
 
 def test_failing_node_is_reported_with_its_error(tmp_path):
@@ -169,3 +188,54 @@ def test_a_program_step_the_bench_cannot_run_is_refused_before_any_node_starts(t
     with pytest.raises(ValueError, match="scenario.plant.model = .*no_such.yaml' is invalid: path of an existing "
                                          "model YAML"):
         Bench(scenario=str(path))
+
+
+def _statuses(bag, topic):
+    """{key: value} of every status of ``topic`` in a bag, in log order."""
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    out = []
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
+        for conn, _, raw in r.messages(connections=[c for c in r.connections if c.topic == topic]):
+            out.append({kv.key: kv.value for kv in r.deserialize(raw, conn.msgtype).status[0].values})
+    return out
+
+
+def test_external_setpoints_a_controller_of_ones_own_drives_the_bench_and_the_bag_says_who(tmp_path):
+    """`gear-bench up --setpoints external` with docs/examples/external_controller.py in its own process:
+    the drive follows its 300 then 500 rpm (ramps apply), the brake its 10 N m; the bag holds the setpoint
+    topics and the drive's and the brake's statuses name the controller node as their setpoint source."""
+    bag = str(tmp_path / 'bag')
+    up = subprocess.Popen([sys.executable, '-m', 'gear_bench.cli', 'up', '--setpoints', 'external', '--duration', '8',
+                           '--record', bag, '--log-dir', str(tmp_path / 'logs')],
+                          cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in up.stdout:
+            if line.startswith('started: '):
+                break
+            assert 'setpoints from any node' in line or not line.startswith('gear-bench up: scenario'), line
+        controller = subprocess.run([sys.executable, os.path.join(REPO, 'docs', 'examples', 'external_controller.py'),
+                                     '--profile', '0:300:10,2.5:500:10', '--duration', '5'],
+                                    cwd=REPO, capture_output=True, text=True, timeout=60)
+        assert controller.returncode == 0, controller.stderr
+        out, err = up.communicate(timeout=120)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert up.returncode == 0, out + err
+    drive = [s for s in _statuses(bag, '/bench/drive/status') if s.get('setpoint_source') == 'topic']
+    assert drive and all(s['setpoint_publishers'] == '/bench/external_controller' for s in drive
+                         if float(s['setpoint[rpm]']) > 0)
+    for rpm in (300.0, 500.0):
+        speeds = [float(s['input_speed[rpm]']) for s in drive if float(s['setpoint[rpm]']) == rpm and 'input_speed[rpm]' in s]
+        assert speeds and abs(max(speeds) - rpm) < 0.02 * rpm, (rpm, speeds)
+    brake = _statuses(bag, '/bench/brake/status')
+    assert any(s['setpoint_publishers'] == '/bench/external_controller' and float(s['setpoint[N*m]']) == 10.0
+               for s in brake), brake[-3:]
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_KILTED)) as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
+    assert counts.get('/bench/drive/setpoint_rpm', 0) > 20 and counts.get('/bench/brake/setpoint_nm', 0) > 20, counts

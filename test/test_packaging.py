@@ -133,7 +133,8 @@ def test_launch_file_references_existing_executables_and_config(monkeypatch):
     description = ns['generate_launch_description']()
     args = {a.args[0]: a.kwargs['default_value'] for a in description
             if isinstance(a, launch.actions.DeclareLaunchArgument)}
-    assert {'scenario', 'namespace', 'speed_up', 'record', 'bag', 'with_truth'} <= set(args)
+    assert {'scenario', 'setpoints', 'namespace', 'speed_up', 'record', 'bag', 'with_truth'} <= set(args)
+    assert args['setpoints'] == 'program'
     (opaque,) = [a for a in description if isinstance(a, launch.actions.OpaqueFunction)]
     context = dict(args, record='true', speed_up='max')
     nodes = [a for a in opaque.kwargs['function'](context)]
@@ -159,6 +160,13 @@ def test_launch_file_references_existing_executables_and_config(monkeypatch):
         assert gates[0] == 'truth/plant=%d' % (5 + (record == with_truth == 'true')), gates
     with pytest.raises(RuntimeError, match='no_such_scenario'):
         opaque.kwargs['function'](dict(context, scenario='no_such_scenario'))
+    # setpoints:=external: drive and brake take their setpoint topics only (no program), the plant its scenario
+    nodes = opaque.kwargs['function'](dict(context, setpoints='external'))
+    scenario_of = {n.kwargs['executable']: [p for p in n.kwargs['parameters'] if isinstance(p, dict)][0].get('scenario')
+                   for n in nodes}
+    assert scenario_of['servo_drive'] is None and scenario_of['brake'] is None and scenario_of['gear_pair']
+    with pytest.raises(RuntimeError, match='setpoints'):
+        opaque.kwargs['function'](dict(context, setpoints='topic'))
 
 
 def test_ros2_run_wrapper_uses_the_prefix_python_without_a_console_script(tmp_path):

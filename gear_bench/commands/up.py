@@ -8,7 +8,7 @@ import faulthandler
 import signal
 import sys
 
-from gear_bench.launcher import SUITE, Bench, BenchError
+from gear_bench.launcher import SETPOINT_MODES, SUITE, Bench, BenchError
 
 
 def add_arguments(p):
@@ -24,9 +24,11 @@ def add_arguments(p):
     p.add_argument('--with-truth', action='store_true',
                    help='also record <ns>/truth/** (ground truth, marked so in the bag)')
     p.add_argument('--namespace', default='/bench', metavar='NS', help='bench namespace (default /bench)')
-    p.add_argument('--setpoints', choices=('program', 'topic'), default='program',
+    p.add_argument('--setpoints', choices=SETPOINT_MODES, default='program',
                    help='program: drive/brake run the scenario program (deterministic); '
-                        'topic: the launcher publishes setpoints (default program)')
+                        'topic: the launcher publishes the program as setpoint topics; '
+                        'external: drive/brake follow only drive/setpoint_rpm, brake/setpoint_nm, '
+                        'brake/setpoint_a from any node, until Ctrl-C unless --duration (default program)')
     p.add_argument('--nodes', default=None, help='comma-separated subset of: ' + ', '.join(SUITE))
     p.add_argument('--predictor', metavar='MODEL', default=None,
                    help='also run the model node as a live predictor with this model YAML '
@@ -69,9 +71,13 @@ def run(args):
         return 2
     mode = 'real time' if not bench.lockstep else (
         'lockstep, as fast as possible' if bench.speed_up == 0 else 'lockstep x%g' % bench.speed_up)
-    print('gear-bench up: scenario %s (%s), %g s bench time, %s, namespace %s, logs in %s' % (
-        args.scenario, bench.scenario.description, bench.duration_s, mode, bench.namespace, bench.log_dir),
-        flush=True)
+    setpoints = {'program': 'setpoints from the scenario program', 'topic': 'the launcher publishes the setpoints',
+                 'external': 'setpoints from any node on %s/drive/setpoint_rpm, brake/setpoint_nm, brake/setpoint_a'
+                             % bench.namespace.rstrip('/')}[bench.setpoints]
+    print('gear-bench up: scenario %s (%s), %s, %s, %s, namespace %s, logs in %s' % (
+        args.scenario, bench.scenario.description,
+        'until Ctrl-C' if bench.duration_s == float('inf') else '%g s bench time' % bench.duration_s, setpoints,
+        mode, bench.namespace, bench.log_dir), flush=True)
     # SIGINT explicitly too: started in the background by a script (`cmd &`, nohup) the process
     # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler of its own
     for sig in (signal.SIGINT, signal.SIGTERM):

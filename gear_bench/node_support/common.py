@@ -39,7 +39,7 @@ import rclpy
 import yaml
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.context import Context
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
@@ -56,7 +56,7 @@ from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg,
 from gear_model.bench.chain import SENSOR_PARAMETERS_TOPIC, sensor_parameters_json
 
 __all__ = ['BenchNode', 'ParamSpec', 'NodeParameterError', 'declare_parameters', 'run_node', 'ignore_stop_signals',
-           'resolve_config_path', 'time_msg', 'diagnostic_array', 'diagnostic_array_of', 'OK', 'WARN', 'ERROR',
+           'resolve_config_path', 'time_msg', 'diagnostic_array', 'diagnostic_array_of', 'topic_publishers', 'OK', 'WARN', 'ERROR',
            'EXIT_PARAMETER_ERROR', 'TEARDOWN_DEADLINE_SIGNAL', 'TYPED_QOS', 'BENCH_NODES', 'build_physics', 'SensorNode', 'last_sample_ns']
 
 #: 50 Hz typed topics: reliable like DEFAULT_QOS but a history of 100 (2 s at 50 Hz), so a
@@ -238,6 +238,21 @@ def _warn_unknown_sections(node, argv):
                     f'({", ".join(BENCH_NODES)}); its parameters are not used')
 
 
+def _set_range(descriptor, spec):
+    """The spec's numeric range as the descriptor's ``floating_point_range`` / ``integer_range`` (what
+    ``ros2 param describe`` shows); an open end is the type's largest value."""
+    if spec.min_value is None and spec.max_value is None:
+        return
+    if spec.type_key is int:
+        low = -2**63 if spec.min_value is None else int(math.ceil(spec.min_value))
+        high = 2**63 - 1 if spec.max_value is None else int(math.floor(spec.max_value))
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=0)]
+    elif spec.type_key is float:
+        low = -sys.float_info.max if spec.min_value is None else float(spec.min_value)
+        high = sys.float_info.max if spec.max_value is None else float(spec.max_value)
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+
+
 def declare_parameters(node, specs):
     """Declare ``specs`` on ``node``, validate overrides, return the values.
 
@@ -274,7 +289,9 @@ def declare_parameters(node, specs):
     for spec in specs:
         value = spec.check(node_name, overrides.get(spec.name, spec.default))
         descriptor = ParameterDescriptor(name=spec.name, type=_TYPES[spec.type_key][0],
-                                         description=spec.description, read_only=True)
+                                         description=spec.description, read_only=True,
+                                         additional_constraints=spec.valid_text())
+        _set_range(descriptor, spec)
         node.declare_parameter(spec.name, Parameter(spec.name, value=value).value,
                                descriptor, ignore_override=True)
         values[spec.name] = value
@@ -309,6 +326,16 @@ def time_msg(t_ns):
     """builtin_interfaces/Time of an integer time in ns."""
     t_ns = int(t_ns)
     return Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+
+
+def topic_publishers(node, subscriptions):
+    """Fully qualified names of the nodes publishing on the topics of ``subscriptions`` (from the ROS
+    graph), comma-separated and sorted: who commands an actuator, for its status."""
+    names = set()
+    for sub in subscriptions:
+        for info in node.get_publishers_info_by_topic(sub.topic_name):
+            names.add(info.node_namespace.rstrip('/') + '/' + info.node_name)
+    return ','.join(sorted(names))
 
 
 def diagnostic_array(t_ns, name, hardware_id, level, message, values):

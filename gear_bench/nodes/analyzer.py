@@ -103,6 +103,27 @@ _STREAM_TOPICS = {'enc': 'daq/encoders', 'acc': 'daq/accel', 'torque': 'daq/torq
 _PAIRED = ('enc', 'acc', 'torque')
 
 
+#: below this pinion speed [rpm] the shafts are taken as standing (no mesh-order metrics)
+STANDING_RPM = 0.5
+
+
+def _level(metrics):
+    """(level, message) of an update: turning forward, standing, turning backward, and whether the
+    accelerometer's peak is the mesh frequency the encoders give."""
+    f1 = metrics['pinion_frequency_hz']
+    if math.isnan(f1) or abs(f1) * 60.0 < STANDING_RPM:
+        return WARN, 'shafts not turning: no mesh-order metrics'
+    if f1 < 0:
+        return WARN, 'pinion turning backward (%.2f rpm): mesh-order metrics need forward rotation' % (60.0 * f1)
+    mismatch, tolerance = metrics['mesh_frequency_mismatch_pct'], metrics['mesh_frequency_tolerance_pct']
+    if not math.isnan(mismatch) and abs(mismatch) > tolerance:
+        return WARN, ('accelerometer peak at %.1f Hz is %+.1f %% off the encoders\' mesh frequency %.1f Hz '
+                      '(tolerance %.1f %%): it is another line (a resonance or a sideband), not the mesh' % (
+                          metrics['mesh_frequency_hz'], mismatch, metrics['mesh_frequency_from_encoder_hz'],
+                          tolerance))
+    return OK, 'ok'
+
+
 class AnalyzerNode(BenchNode):
     """Live analysis of the measured bench topics (encoder, accel and torque blocks paired by seq)."""
 
@@ -307,8 +328,7 @@ class AnalyzerNode(BenchNode):
             metrics['missing_predictions'] = self.missing_predictions
         metrics['skipped_updates'] = self.skipped_updates
         metrics.update(self.torque)
-        turning = not math.isnan(metrics['pinion_frequency_hz']) and metrics['pinion_frequency_hz'] > 0
-        level, text = (OK, 'ok') if turning else (WARN, 'shafts not turning: no mesh-order metrics')
+        level, text = _level(metrics)
         if self.dropped_blocks:
             level, text = WARN, '%d measured blocks dropped (windows restart at gaps)' % self.dropped_blocks
         self.metrics_pub.publish(diagnostic_array(newest, self.get_fully_qualified_name(), 'analyzer',

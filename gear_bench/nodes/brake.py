@@ -17,7 +17,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
 from gear_bench.node_support.common import (BenchNode, OK, WARN, NodeParameterError, ParamSpec, build_physics,
-                                    declare_parameters, diagnostic_array, load_program, physics_param, run_node)
+                                    declare_parameters, diagnostic_array, load_program, physics_param, run_node,
+                                    topic_publishers)
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.bench.actuators import BRAKE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, BrakeParameters, MagneticPowderBrake
 
@@ -61,8 +62,8 @@ class BrakeNode(BenchNode):
         self._block_pub = self.create_publisher(Float64MultiArray, 'brake/block', BLOCK_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, 'brake/status', DEFAULT_QOS)
         self.create_subscription(Float64MultiArray, 'truth/plant', self._on_plant, BLOCK_QOS)
-        self.create_subscription(Float64, 'brake/setpoint_nm', self._on_torque, DEFAULT_QOS)
-        self.create_subscription(Float64, 'brake/setpoint_a', self._on_current, DEFAULT_QOS)
+        self._setpoint_subs = [self.create_subscription(Float64, 'brake/setpoint_nm', self._on_torque, DEFAULT_QOS),
+                               self.create_subscription(Float64, 'brake/setpoint_a', self._on_current, DEFAULT_QOS)]
 
     def _accept(self, ok, reason, source):
         if ok:
@@ -109,6 +110,7 @@ class BrakeNode(BenchNode):
         b, s = self.brake, self.state
         level, message = (WARN, b.last_rejection) if b.last_rejection else (OK, b.mode)
         values = {'mode': b.mode, 'setpoint_source': self.source,
+                  'setpoint_publishers': topic_publishers(self, self._setpoint_subs),
                   'current_command[A]': b.current_command_a, 'rejections': b.rejections,
                   'last_rejection': b.last_rejection,
                   'setpoint[N*m]': b.target_current_a * b.params.torque_per_current_n_m_per_a}

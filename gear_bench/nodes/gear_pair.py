@@ -60,8 +60,8 @@ PARAMETERS = (
               min_value=0.0, max_value=1e6),
     ParamSpec('duration_s', 0.0, 'bench time after which integration stops [s], 0 = never',
               min_value=0.0, max_value=1e7),
-    ParamSpec('start_subscribers', ['truth/plant=5'], 'plant mode: gates before block 0, topic=count',
-              kind='str[]'),
+    ParamSpec('start_subscribers', ['truth/plant=5', 'daq/encoders=1', 'daq/accel=1', 'daq/torque=1'],
+              'plant mode: gates before block 0, topic=count (default: the suite\'s)', kind='str[]'),
     ParamSpec('start_settle_s', 0.5, 'wait after the gates are met [s of wall time]', min_value=0.0,
               max_value=60.0),
     ParamSpec('operating_point_update_s', 0.5, 'window for the stiffness operating point [s]',
@@ -88,6 +88,11 @@ PROBLEM_WARN_BLOCKS = 100
 #: real time: blocks without a drive or brake command after which its controller is taken as gone
 #: (50 PLC scans = 0.5 s: a healthy bench is 0-2 scans late, a process starved on a loaded machine longer)
 COMMAND_TIMEOUT_BLOCKS = 50
+#: real time: the first second of blocks (compiled kernels warming, discovery settling): an overrun or a
+#: late command then is counted (``startup_overruns``, ``startup_late_commands``) but raises no WARN
+STARTUP_BLOCKS = 100
+#: real time: an overrun or a late command in the last this-many blocks (1 s) makes the status WARN
+RECENT_BLOCKS = 100
 #: the plant's input without that controller: drive output off (coasting), brake released
 _SAFE_COMMAND = {'drive': None, 'brake': 0.0}
 _SAFE_STATE = {'drive': 'drive output off, the pinion coasts', 'brake': 'brake released (no excitation)'}
@@ -166,6 +171,9 @@ class GearPairNode(BenchNode):
         self.blocks = 0
         self.overruns = 0
         self.late_commands = 0
+        self.startup_overruns = 0     # of those, in the first STARTUP_BLOCKS
+        self.startup_late_commands = 0
+        self._late_events = collections.deque()   # (block, 'overrun' | 'late command') after start-up, the last RECENT_BLOCKS
         self.lag_s = 0.0
         self.max_lag_s = 0.0
         self.waiting_for = ''
@@ -272,6 +280,7 @@ class GearPairNode(BenchNode):
         usable = [s for s in commands if s <= k]
         if not usable or max(usable) < k:
             self.late_commands += 1
+            self._late_event(k, 'late command')
         if usable:
             newest = max(usable)
             self._last_command[name] = commands[newest]
@@ -304,6 +313,26 @@ class GearPairNode(BenchNode):
             self.max_lag_s = max(self.max_lag_s, self.lag_s)
             if self.lag_s > self.block_ns * 1e-9 / speed_up:
                 self.overruns += 1
+                self._late_event(k, 'overrun')
+
+    def _late_event(self, k, kind):
+        """Count an overrun or a late command of block ``k`` (start-up apart, see STARTUP_BLOCKS)."""
+        if self.lockstep:
+            return                    # a pace to aim at, not a deadline: counted, no WARN
+        if k < STARTUP_BLOCKS:
+            if kind == 'overrun':
+                self.startup_overruns += 1
+            else:
+                self.startup_late_commands += 1
+            return
+        self._late_events.append((k, kind))
+
+    def _recent_late(self):
+        """``(overruns, late commands)`` in the last RECENT_BLOCKS blocks after start-up."""
+        while self._late_events and self._late_events[0][0] <= self.blocks - RECENT_BLOCKS:
+            self._late_events.popleft()
+        kinds = [kind for _, kind in self._late_events]
+        return kinds.count('overrun'), kinds.count('late command')
 
     def _run_plant(self):
         p = self.params
@@ -418,7 +447,8 @@ class GearPairNode(BenchNode):
     def _publish_status(self, t_ns):
         wall = 0.0 if self.t_start is None else time.monotonic() - self.t_start
         bench_s = self.blocks * self.block_ns * 1e-9
-        lagging = self.overruns > 0 and self.lag_s > self.block_ns * 1e-9
+        recent_overruns, recent_late = self._recent_late()
+        lagging = recent_overruns > 0 or recent_late > 0
         stalled = self.waiting_for.startswith('waiting for') and self.blocks > 0
         # predictor: WARN for a second of blocks after a rejected or missing measured block
         bad_data = self.last_problem and self.blocks - self._problem_blocks < PROBLEM_WARN_BLOCKS
@@ -426,7 +456,9 @@ class GearPairNode(BenchNode):
         level = ERROR if self.lost_commands else WARN if lagging or stalled or bad_data or rebuild_error else OK
         message = ('; '.join('no %s command since block %d: %s' % (n, k, _SAFE_STATE[n])
                              for n, k in sorted(self.lost_commands.items())) if self.lost_commands
-                   else 'lagging %.3f s behind real time' % self.lag_s if lagging
+                   else 'lagging: %d overrun(s), %d late command(s) in the last %.1f s (lag now %.3f s, max %.3f s)' % (
+                       recent_overruns, recent_late, RECENT_BLOCKS * self.block_ns * 1e-9, self.lag_s,
+                       self.max_lag_s) if lagging
                    else self.last_problem if bad_data
                    else 'stiffness kept: ' + rebuild_error if rebuild_error else self.waiting_for or 'running')
         values = {'mode': self.params.mode, 'lockstep': self.lockstep, 'source': self.label,
@@ -434,7 +466,8 @@ class GearPairNode(BenchNode):
                   'real_time_factor[-]': bench_s / wall if wall > 0 else 0.0,
                   'speed_up[-]': self.params.speed_up, 'overruns': self.overruns,
                   'lag[s]': self.lag_s, 'max_lag[s]': self.max_lag_s,
-                  'late_commands': self.late_commands}
+                  'late_commands': self.late_commands, 'startup_overruns': self.startup_overruns,
+                  'startup_late_commands': self.startup_late_commands}
         if self.params.mode == 'predictor':
             values.update({'measured_publishers': self._measured_sub.get_publisher_count(),
                            'rejected_blocks': self.rejected_blocks, 'missing_blocks': self.missing_blocks,

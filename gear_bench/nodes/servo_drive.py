@@ -21,7 +21,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64, Float64MultiArray
 
 from gear_bench.node_support.common import (BenchNode, ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
-                                    diagnostic_array, load_program, physics_param, run_node)
+                                    diagnostic_array, load_program, physics_param, run_node,
+                                    topic_publishers)
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.bench.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
 
@@ -58,7 +59,8 @@ class ServoDriveNode(BenchNode):
         self._block_pub = self.create_publisher(Float64MultiArray, 'drive/block', BLOCK_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, 'drive/status', DEFAULT_QOS)
         self.create_subscription(Float64MultiArray, 'truth/plant', self._on_plant, BLOCK_QOS)
-        self.create_subscription(Float64, 'drive/setpoint_rpm', self._on_setpoint, DEFAULT_QOS)
+        self._setpoint_subs = [self.create_subscription(Float64, 'drive/setpoint_rpm', self._on_setpoint,
+                                                        DEFAULT_QOS)]
 
     def _on_setpoint(self, msg):
         ok, reason = self.drive.request_setpoint(msg.data, self.bench_time_s)
@@ -117,7 +119,8 @@ class ServoDriveNode(BenchNode):
             level, message = WARN, 'at the torque limit (peak torque or rated power)'
         else:
             level, message = OK, state
-        values = {'state': state, 'setpoint_source': self.source, 'setpoint[rpm]': d.setpoint_rpm,
+        values = {'state': state, 'setpoint_source': self.source,
+                  'setpoint_publishers': topic_publishers(self, self._setpoint_subs), 'setpoint[rpm]': d.setpoint_rpm,
                   'speed_reference[rpm]': d.ramped_rpm, 'rejections': d.rejections,
                   'last_rejection': d.last_rejection}
         if c is not None:

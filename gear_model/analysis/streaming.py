@@ -14,7 +14,11 @@ from gear_model.analysis.signals import (ENCODER_COUNTS_PER_REV, _band_edge_hz, 
                                          shaft_frequency_hz, shaft_tsa, shaft_tsas, split_energy_by_order)
 from gear_model.physics.parameters import ParameterError
 
-__all__ = ['StreamingAnalyzer']
+__all__ = ['StreamingAnalyzer', 'MESH_FREQUENCY_TOLERANCE']
+
+#: The accelerometer's peak near z1 f1 is the mesh frequency when it lies within this share of the encoders'
+#: z1 f1 (or two frequency bins, if wider); else it is another line (a resonance, a sideband) and is flagged.
+MESH_FREQUENCY_TOLERANCE = 0.01
 
 
 class _Ring:
@@ -138,7 +142,7 @@ class StreamingAnalyzer:
         m = dict.fromkeys(('dte_mean_m', 'dte_rms_m', 'max_dte_m', 'dte_p2p_m', 'accel_rms_m_s2',
                            'pinion_frequency_hz', 'mesh_frequency_hz', 'mesh_frequency_from_encoder_hz',
                            'dominant_mesh_harmonic', 'residual_rms_m', 'residual_mean_m',
-                           'window_s'), float('nan'))
+                           'window_s', 'mesh_frequency_mismatch_pct', 'mesh_frequency_tolerance_pct'), float('nan'))
         m['residual_summary'] = ''
         t0, dte, f1 = self._filtered_dte()
         if dte is not None:
@@ -154,6 +158,9 @@ class StreamingAnalyzer:
                 freq, amp = self._accel_spectrum()
                 if freq[1] < 0.05 * self.z1 * f1:
                     m['mesh_frequency_hz'] = mesh_frequency_estimate(freq, amp, self.z1 * f1)
+                    m['mesh_frequency_mismatch_pct'] = float(100.0 * (m['mesh_frequency_hz'] / (self.z1 * f1) - 1.0))
+                    m['mesh_frequency_tolerance_pct'] = 100.0 * max(
+                        MESH_FREQUENCY_TOLERANCE, 2.0 * float(freq[1] - freq[0]) / (self.z1 * f1))
                     n_harm = max(1, min(10, int(0.5 * self.fs / (self.z1 * f1)) - 1))
                     m['dominant_mesh_harmonic'] = float(
                         dominant_mesh_harmonic(freq, amp, m['mesh_frequency_hz'], n_harm)[0])
