@@ -19,6 +19,7 @@ COMMANDS = {
     'bag-recover': ('bag_recover', 'recover a bag whose recorder was killed'),
     'calibrate': ('calibrate', 'fit the bench values and the sensor chain to a healthy run'),
     'compare': ('compare', 'compare a bag with the model'),
+    'orders': ('orders', 'order map of a speed sweep against speed (Campbell, waterfall, CSV) and its mesh mode'),
     'indicators': ('indicators', 'gear condition indicators (FM0, FM4, NA4, M6A, M8A, sidebands) of a bag'),
     'diagnose': ('diagnose', 'find the physical effect the model is missing'),
     'campaign': ('campaign', 'compare + diagnose many bags on dask.distributed; one table, trends'),

@@ -213,7 +213,7 @@ class Sequencer:
                 'bench time %.2f s: %s' % (t, 'program ended' if op is None else '%g rpm, %g N m input torque'
                                            % (op.pinion_speed_rpm, op.input_torque_nm)))
         if self._pubs is not None:
-            rpm, load = (0.0, 0.0) if op is None else (op.pinion_speed_rpm,
+            rpm, load = (0.0, 0.0) if op is None else (self.scenario.speed_at(t),
                                                        op.input_torque_nm * self.scenario.gear_ratio)
             self._pubs[0].publish(Float64(data=float(rpm)))
             self._pubs[1].publish(Float64(data=float(load)))
@@ -481,16 +481,18 @@ class Bench:
             raise BenchError('%s: %s (parameters from %s)' % (where, exc, self.params_file)) from None
         for i, op in enumerate(self.scenario.operating_points):
             step = '%s operating_points[%d] (%g rpm, %g N m)' % (where, i, op.pinion_speed_rpm, op.input_torque_nm)
-            ok, reason = drive.request_setpoint(op.pinion_speed_rpm, None)
-            if ok:
-                ok, reason = brake.request_torque(op.input_torque_nm * self.scenario.gear_ratio)
-            if not ok:
-                raise BenchError('%s: the bench would refuse it: %s; change the step or the interlock parameters '
-                                 'in %s' % (step, reason, self.params_file))
-            try:
-                plant.build_spec(op.input_torque_nm, op.pinion_speed_rpm)
-            except ParameterError as exc:
-                raise BenchError('%s: the plant model cannot run it: %s' % (step, exc)) from None
+            speeds = (op.pinion_speed_rpm,) + ((op.end_speed_rpm,) if op.is_sweep else ())
+            for rpm in speeds:           # a sweep: both of its ends
+                ok, reason = drive.request_setpoint(rpm, None)
+                if ok:
+                    ok, reason = brake.request_torque(op.input_torque_nm * self.scenario.gear_ratio)
+                if not ok:
+                    raise BenchError('%s: the bench would refuse it at %g rpm: %s; change the step or the '
+                                     'interlock parameters in %s' % (step, rpm, reason, self.params_file))
+                try:
+                    plant.build_spec(op.input_torque_nm, rpm)
+                except ParameterError as exc:
+                    raise BenchError('%s: the plant model cannot run it at %g rpm: %s' % (step, rpm, exc)) from None
 
     def _wait_until(self, condition, what, timeout_s=60.0):
         """Poll ``condition`` every 0.1 s; BenchError naming ``what`` on timeout or a node exit."""

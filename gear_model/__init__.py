@@ -25,6 +25,7 @@ bench/     the bench around it
 analysis/  what a bench recorded
     signals          DTE, TSA, order spectra (small pure functions)
     condition_indicators  FM0, FM4, NA4, M6A, M8A, energy ratio, sidebands of a TSA
+    orders           order maps of a speed sweep, the mesh mode they show
     streaming        the live analyzer (StreamingAnalyzer)
     measurement      a bag's channels, steady conditions, encoder zero
     replay           the model driven by the measurement, locked to the encoders

@@ -22,7 +22,7 @@ TIERS = {
     'browser': ('test_dashboard.py',),
     'dask': ('test_campaign.py',),
     'slow': ('test_diagnosis.py', 'test_devbench.py', 'test_effect_loop.py', 'test_campaign.py', 'test_paper_check.py',
-             'test_bag_damage.py'),
+             'test_bag_damage.py', 'test_sweeps.py'),
 }
 
 

@@ -171,12 +171,12 @@ def test_gear_bench_up_duration_3_end_to_end(tmp_path):
 
 @pytest.mark.parametrize('step, message', [
     ('{pinion_speed_rpm: 5000.0, input_torque_nm: 5.0, duration_s: 1.0}',
-     r'operating_points\[0\] \(5000 rpm, 5 N m\): the bench would refuse it: setpoint 5000 rpm refused: '
+     r'operating_points\[0\] \(5000 rpm, 5 N m\): the bench would refuse it at 5000 rpm: setpoint 5000 rpm refused: '
      r'above 800 rpm'),
     ('{pinion_speed_rpm: 600.0, input_torque_nm: 150.0, duration_s: 1.0}',
-     r'operating_points\[0\] \(600 rpm, 150 N m\): the bench would refuse it: torque setpoint 264.* N m refused: valid \[0, 200\] N m'),
+     r'operating_points\[0\] \(600 rpm, 150 N m\): the bench would refuse it at 600 rpm: torque setpoint 264.* N m refused: valid \[0, 200\] N m'),
     ('{pinion_speed_rpm: 600.0, input_torque_nm: 50.0, duration_s: 1.0}',
-     r'the plant model cannot run it: input_torque_nm = 50.0 is invalid: the real contact ratio reaches 2.06'),
+     r'the plant model cannot run it at 600 rpm: input_torque_nm = 50.0 is invalid: the real contact ratio reaches 2.06'),
 ])
 def test_a_program_step_the_bench_cannot_run_is_refused_before_any_node_starts(tmp_path, step, message):
     path = tmp_path / 'scenario.yaml'

@@ -141,7 +141,8 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
         Bag directory to create.
     model : GearPairModel
         The "physical" pair (may hold effects the analysis does not know).
-    operating_points : sequence of (pinion_speed_rpm, input_torque_nm, duration_s)
+    operating_points : sequence of (pinion_speed_rpm, input_torque_nm, duration_s[, end_speed_rpm])
+        A fourth value makes the step a speed sweep to that speed (run-up or coast-down).
     storage : {'mcap', 'sqlite3'}
     seed : int
         Seeds the sensors' noise (torque meters ``seed``, accelerometer ``seed + 1``).
@@ -171,7 +172,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     -------
     Path
     """
-    ops = [OperatingPoint(float(s), float(t), float(d)) for s, t, d in operating_points]
+    ops = [OperatingPoint(*(float(v) for v in op)) for op in operating_points]
     if not ops:
         raise ParameterError('operating_points', operating_points, 'at least one (rpm, N m, s) step')
     if start not in ('rest', 'rolling'):
@@ -212,7 +213,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
                        'initial_pinion_angle_rad': float(initial_pinion_angle_rad),
                        'sensor_parameters': sensor_parameters or {},
                        'operating_points': [[op.pinion_speed_rpm, op.input_torque_nm, op.duration_s]
-                                            for op in ops]}, fh, indent=2, sort_keys=True, default=list)
+                                            + ([op.end_speed_rpm] if op.is_sweep else []) for op in ops]}, fh, indent=2, sort_keys=True, default=list)
     return out
 
 
@@ -230,10 +231,10 @@ def _program_from_rest(plant, ops, model, n, fs, sensor_config, overrides):
     for k in range(int(round(starts[-1] / block_s))):
         t_start = k * block_s
         current = int(np.searchsorted(starts, t_start, side='right') - 1)
-        if current != step:
+        if current != step or ops[current].is_sweep:
             step = current
             op = ops[step]
-            drive.request_setpoint(op.pinion_speed_rpm, t_start)
+            drive.request_setpoint(op.speed_at(t_start - starts[step]), t_start)
             brake.request_torque(op.input_torque_nm * z2 / z1)
         drive.feed_watchdog(t_start)
         reference_rad_s, brake_torque = in_flight.popleft()
@@ -260,8 +261,9 @@ def _program_rolling(plant, ops, model, n, fs, sensor_config, overrides):
     speed = ops[0].pinion_speed_rpm * RPM_TO_RAD_S
     load = ops[0].input_torque_nm * z2 / z1
     for k in range(int(round(starts[-1] / block_s))):
-        op = ops[int(np.searchsorted(starts, k * block_s, side='right') - 1)]
-        speed += float(np.clip(op.pinion_speed_rpm * RPM_TO_RAD_S - speed, -speed_ramp * block_s,
+        i = int(np.searchsorted(starts, k * block_s, side='right') - 1)
+        op = ops[i]
+        speed += float(np.clip(op.speed_at(k * block_s - starts[i]) * RPM_TO_RAD_S - speed, -speed_ramp * block_s,
                                speed_ramp * block_s))
         load += float(np.clip(op.input_torque_nm * z2 / z1 - load, -torque_ramp * block_s, torque_ramp * block_s))
         yield k, plant.advance(n, 0.0, load, speed_reference_rad_s=speed), ()

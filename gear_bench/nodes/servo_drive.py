@@ -75,7 +75,7 @@ class ServoDriveNode(BenchNode):
             return
         if self.program.advance(t_s):
             op = self.program.point
-            ok, reason = self.drive.request_setpoint(0.0 if op is None else op.pinion_speed_rpm, t_s)
+            ok, reason = self.drive.request_setpoint(0.0 if op is None else self.program.scenario.speed_at(t_s), t_s)
             if ok:
                 self.source = 'program'
             else:

@@ -493,11 +493,26 @@ class OperatingPoint:
         Load on the pinion shaft; the brake is set to ``input_torque_nm * z2/z1`` on the wheel.
     duration_s : float
         Time the step lasts (including the transient).
+    end_speed_rpm : float or None
+        A speed sweep (run-up or coast-down): the drive setpoint moves linearly from
+        ``pinion_speed_rpm`` to this over the step; None: constant.
     """
 
     pinion_speed_rpm: float
     input_torque_nm: float
     duration_s: float
+    end_speed_rpm: float = None
+
+    @property
+    def is_sweep(self):
+        return self.end_speed_rpm is not None
+
+    def speed_at(self, t_in_step_s):
+        """Drive setpoint [rpm] at ``t_in_step_s`` seconds into the step."""
+        if self.end_speed_rpm is None:
+            return self.pinion_speed_rpm
+        share = min(max(t_in_step_s / self.duration_s, 0.0), 1.0)
+        return self.pinion_speed_rpm + share * (self.end_speed_rpm - self.pinion_speed_rpm)
 
 
 class Scenario:
@@ -535,6 +550,11 @@ class Scenario:
         i = self.step_index_at(t_s)
         return None if i is None else self.operating_points[i]
 
+    def speed_at(self, t_s):
+        """Drive setpoint [rpm] at program time ``t_s`` (a sweep step's running value), None after the end."""
+        i = self.step_index_at(t_s)
+        return None if i is None else self.operating_points[i].speed_at(t_s - self._starts_s[i])
+
     def plant_model(self):
         """The plant's :class:`gear_model.physics.model.GearPairModel` (hidden effects included)."""
         return GearPairModel.from_dict(self._plant_tree, base_dir=self._plant_base_dir)
@@ -563,13 +583,14 @@ class ProgramCursor:
         return None if self.step is None or self.step < 0 else self.scenario.operating_points[self.step]
 
     def advance(self, t_s):
-        """Move to the step running at program time ``t_s`` [s]; True when the step changed."""
+        """Move to the step running at program time ``t_s`` [s]; True when the step changed, and on every
+        call during a speed sweep (its setpoint moves)."""
         if self.step is None:
             return False
         step = self.scenario.step_index_at(t_s)
         changed = step != self.step
         self.step = step
-        return changed
+        return changed or (step is not None and self.scenario.operating_points[step].is_sweep)
 
 
 def load_scenario(path):
@@ -631,12 +652,16 @@ def load_scenario(path):
     ops = []
     for i, op in enumerate(ops_raw):
         key = f'scenario.operating_points[{i}]'
-        if not isinstance(op, dict) or set(op) != {'pinion_speed_rpm', 'input_torque_nm', 'duration_s'}:
-            raise ParameterError(key, op, 'a mapping with exactly pinion_speed_rpm, input_torque_nm, duration_s')
+        required = {'pinion_speed_rpm', 'input_torque_nm', 'duration_s'}
+        if not isinstance(op, dict) or not required <= set(op) <= required | {'end_speed_rpm'}:
+            raise ParameterError(key, op, 'a mapping with pinion_speed_rpm, input_torque_nm, duration_s and, '
+                                 'for a speed sweep, end_speed_rpm')
         ops.append(OperatingPoint(
             pinion_speed_rpm=_check(key + '.pinion_speed_rpm', op['pinion_speed_rpm'], 0.0, 6000.0, 'rpm'),
             input_torque_nm=_check(key + '.input_torque_nm', op['input_torque_nm'], 0.0, 1000.0, 'N m'),
-            duration_s=_check(key + '.duration_s', op['duration_s'], 0.01, 1e6, 's')))
+            duration_s=_check(key + '.duration_s', op['duration_s'], 0.01, 1e6, 's'),
+            end_speed_rpm=None if op.get('end_speed_rpm') is None else _check(
+                key + '.end_speed_rpm', op['end_speed_rpm'], 0.0, 6000.0, 'rpm')))
     scenario = Scenario(os.path.abspath(path), str(root.get('description', '')), plant_tree,
                         os.path.dirname(model_path), ops)
     scenario.plant_model()     # validate the plant model now (effects, overrides)
