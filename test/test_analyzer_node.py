@@ -278,7 +278,7 @@ def test_ros2_param_describe_shows_the_ranges_and_that_parameters_are_read_only(
 
 def _metrics(**kw):
     m = {'pinion_frequency_hz': 10.0, 'mesh_frequency_hz': 210.0, 'mesh_frequency_from_encoder_hz': 210.0,
-         'mesh_frequency_mismatch_pct': 0.0, 'mesh_frequency_tolerance_pct': 1.0}
+         'mesh_frequency_mismatch_pct': 0.0, 'mesh_frequency_tolerance_pct': 1.0, 'speed_change_pct': 0.0}
     m.update(kw)
     return m
 
@@ -289,11 +289,14 @@ def test_update_level_uses_the_speed_magnitude_and_flags_a_peak_off_the_mesh_fre
     assert _level(_metrics()) == (OK, 'ok')
     level, text = _level(_metrics(pinion_frequency_hz=-3.04 / 60))      # a stopped bench creeping backward
     assert level == WARN and 'backward (-3.04 rpm)' in text
-    level, text = _level(_metrics(pinion_frequency_hz=0.2 / 60))
-    assert level == WARN and 'not turning' in text
+    level, text = _level(_metrics(pinion_frequency_hz=0.2 / 60))       # at rest: a state, not an alarm
+    assert level == OK and 'not turning' in text
     level, text = _level(_metrics(pinion_frequency_hz=float('nan')))
-    assert level == WARN and 'not turning' in text
+    assert level == OK and 'not turning' in text
     # 143.6 Hz at 400 rpm (140 Hz from the encoders): another line, flagged
     level, text = _level(_metrics(pinion_frequency_hz=400 / 60 / 1, mesh_frequency_hz=143.6,
                                   mesh_frequency_from_encoder_hz=140.0, mesh_frequency_mismatch_pct=2.57))
     assert level == WARN and '143.6 Hz is +2.6 %' in text
+    # while the speed still moves (a run-up, the start): the peak lags the encoders' mean, not judged
+    assert _level(_metrics(mesh_frequency_hz=78.4, mesh_frequency_from_encoder_hz=72.3, mesh_frequency_mismatch_pct=8.5,
+                           speed_change_pct=12.0))[0] == OK

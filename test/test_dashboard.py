@@ -179,6 +179,27 @@ def test_the_page_draws_traces_and_spectra_that_change_with_the_mesh_marker_at_f
     assert json.loads(b.evaluate("JSON.stringify(dashboard.snapshot.clock)")) == 'sim'
 
 
+def test_the_page_reads_at_a_glance(live):
+    """Times since the start (not epoch seconds), engineering notation with units, the condition indicators,
+    and no alarm from a healthy start."""
+    b = live['browser']
+    wait_for(lambda: b.evaluate("document.querySelectorAll('#indicators tr').length") == 5, 30,
+             'the condition indicators table (a header and four TSAs)')
+    elapsed = float(b.evaluate("document.getElementById('bench-time').textContent"))
+    assert 0 < elapsed < 3600, elapsed
+    rows = json.loads(b.evaluate("JSON.stringify(Array.from(document.querySelectorAll('#metrics tr')).map("
+                                 "(r) => Array.from(r.cells).map((c) => c.textContent)))"))
+    shown = dict(r for r in rows if len(r) == 2)
+    assert shown['dte_rms'].endswith(' µm') or shown['dte_rms'].endswith(' nm'), shown['dte_rms']
+    assert shown['pinion_frequency'].endswith(' Hz') and 'e-' not in shown['dte_rms']
+    # the time axes (uPlot draws them on its canvas): the x data of the speed series and the DTE trace
+    x = json.loads(b.evaluate("JSON.stringify([plots['speed-plot'].data[0], plots['dte-plot'].data[0]])"))
+    for axis in x:
+        assert axis and 0 <= min(axis) and max(axis) < 3600, (axis[:3], axis[-3:])
+    alarms = b.evaluate("document.getElementById('alarms').textContent")
+    assert not alarms.strip(), alarms                    # a healthy start raises none (the refusal comes next)
+
+
 def test_a_refused_setpoint_shows_as_a_refusal_and_a_screenshot_is_saved(live):
     b = live['browser']
     port = live['ports']['dashboard']
@@ -202,7 +223,8 @@ def test_foxglove_client_lists_the_channels_and_decodes_each_kind(live):
                                       max_size=None) as ws:
             channels, decoded, sub_topic = {}, {}, {}
             wanted = {ns + 'daq/torque': 'block', ns + 'analysis/dte': 'block', ns + 'analysis/dte_spectrum':
-                      'spectrum', ns + 'analysis/metrics': 'metrics', ns + 'drive/status': 'status'}
+                      'spectrum', ns + 'analysis/metrics': 'metrics', ns + 'drive/status': 'status',
+                      ns + 'analysis/condition_indicators': 'indicators'}
             deadline = time.monotonic() + 30
             info = None
             while time.monotonic() < deadline and len(decoded) < len(wanted):
@@ -240,6 +262,9 @@ def test_foxglove_client_lists_the_channels_and_decodes_each_kind(live):
     assert metrics['name'].endswith('analyzer') and 'dte_rms_m' in metrics['values']
     status = decoded[ns + 'drive/status']
     assert status['level_name'] in ('OK', 'WARN', 'ERROR') and 'state' in status['values']
+    indicators = decoded[ns + 'analysis/condition_indicators']
+    assert set(indicators) == {'dte_pinion', 'dte_wheel', 'accel_pinion', 'accel_wheel'}
+    assert indicators['dte_wheel']['fm4'] > 0 and 'sideband_index_m' in indicators['dte_pinion']
     # the shipped layout plots only channels the bridge serves, with fields its messages have
     with open(os.path.join(REPO, 'config', 'foxglove_layout.json'), encoding='utf-8') as fh:
         layout = json.load(fh)

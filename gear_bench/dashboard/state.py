@@ -18,6 +18,12 @@ key. The snapshot (``snapshot()``) is what the page draws:
 * ``status``: drive, brake, gear_pair, analyzer: level, message, values;
   ``alarms``: the newest refusals and alarms (rejections, watchdog,
   interlocks) with the bench time they were seen.
+* ``indicators``: the analyzer's newest condition indicators, ``{tsa: {key: value}}``
+  (``analysis/condition_indicators``).
+* ``order_track``: the acceleration's mesh harmonics 1..``ORDER_TRACK_HARMONICS`` against the
+  pinion speed, one point per acceleration spectrum while the shafts turn: a live
+  order-vs-speed map of a sweep (``pinion_speed_rpm``, ``amplitude_m_s2[k-1]``).
+* ``start_time_s``: bench time of the first sample seen: the page's time axes count from it.
 """
 import collections
 import math
@@ -37,6 +43,10 @@ TRACE_POINTS = 2500
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 #: Newest alarms kept.
 MAX_ALARMS = 20
+#: Mesh harmonics of the live order-vs-speed track.
+ORDER_TRACK_HARMONICS = 8
+#: Points of the order track kept (one per acceleration spectrum, 4 Hz: 10 minutes).
+ORDER_TRACK_POINTS = 2400
 
 
 def parse_spectrum_label(label):
@@ -57,7 +67,7 @@ BLOCK_TOPICS = ('analysis/dte', 'daq/encoders', 'daq/torque', 'drive/block', 'br
 SPECTRUM_TOPICS = {'analysis/dte_spectrum': 'dte', 'analysis/accel_spectrum': 'accel'}
 #: DiagnosticArray topics -> name on the page ('analyzer' = analysis/metrics)
 STATUS_TOPICS = {'drive/status': 'drive', 'brake/status': 'brake', 'gear_pair/status': 'gear_pair',
-                 'analysis/metrics': 'analyzer'}
+                 'analysis/metrics': 'analyzer', 'analysis/condition_indicators': 'indicators'}
 
 
 def _block(msg):
@@ -86,6 +96,9 @@ def feed(state, topic, msg):
         state.on_spectrum(SPECTRUM_TOPICS[topic], msg.layout.dim[0].label, msg.data, spectrum_unit(msg))
     elif topic == 'analysis/metrics':
         state.on_metrics(*status_fields(msg))
+    elif topic == 'analysis/condition_indicators':
+        state.on_indicators({st.name.rsplit('/', 1)[-1]: {kv.key: kv.value for kv in st.values}
+                             for st in msg.status})
     elif topic in STATUS_TOPICS:
         state.on_status(STATUS_TOPICS[topic], *status_fields(msg))
     elif topic in BLOCK_TOPICS or topic == 'predicted':
@@ -111,6 +124,14 @@ def feed(state, topic, msg):
 def _finite(x):
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def _number(text):
+    """A status value as a number (None for NaN), else the text."""
+    try:
+        return _finite(text)
+    except (TypeError, ValueError):
+        return text
 
 
 class DashboardState:
@@ -145,7 +166,10 @@ class DashboardState:
         self._status = {}
         self._alarms = collections.deque(maxlen=MAX_ALARMS)
         self._last_alarm = {}
+        self._indicators = {}
+        self._order_track = collections.deque(maxlen=ORDER_TRACK_POINTS)
         self.newest_ns = None
+        self.start_ns = None                     # bench time of the first sample seen
         self.received_wall_s = None              # wall time the newest measured block came
         self.counters = {'messages': 0}
 
@@ -165,7 +189,7 @@ class DashboardState:
             self._trim(self._dte, t0_ns, self.trace_s)
             for key in [k for k in self._angles if t0_ns - k > 2 * self.trace_s * 1e9]:
                 del self._angles[key]
-            self._newest(t0_ns + len(dte_m) / fs_hz * 1e9)
+            self._newest(t0_ns + len(dte_m) / fs_hz * 1e9, t0_ns)
 
     def on_encoders(self, t0_ns, pinion_angle_rad):
         """A ``daq/encoders`` block (its pinion angle gives the trace's angle axis)."""
@@ -185,15 +209,28 @@ class DashboardState:
             self._spectra[key] = {'f0_hz': axis.get('f0_hz', 0.0), 'df_hz': axis.get('df_hz', 0.0),
                                   'mesh_frequency_hz': _finite(axis.get('mesh_frequency_hz', float('nan'))),
                                   'unit': unit, 'amplitude': [float(a) for a in amplitude]}
+            if key == 'accel':
+                self._track_orders(self._spectra[key])
+
+    def on_indicators(self, statuses):
+        """``analysis/condition_indicators``: ``{tsa: {key: text}}`` (numbers parsed)."""
+        with self._lock:
+            self._indicators = {tsa: {k: _number(v) for k, v in values.items()} for tsa, values in statuses.items()}
+
+    def _track_orders(self, spectrum):
+        """One order-track point from an acceleration spectrum at the analyzer's speed; caller holds the lock."""
+        v = self._metrics.get('values') or {}
+        fm, f1 = spectrum.get('mesh_frequency_hz'), v.get('pinion_frequency_hz')
+        df, amp = spectrum['df_hz'], spectrum['amplitude']
+        if not (fm and f1 and df) or f1 <= 0 or fm <= 0:
+            return
+        bins = [int(round((k * fm - spectrum['f0_hz']) / df)) for k in range(1, ORDER_TRACK_HARMONICS + 1)]
+        self._order_track.append({'pinion_speed_rpm': 60.0 * f1,
+                                  'amplitude': [amp[b] if 0 <= b < len(amp) else None for b in bins]})
 
     def on_metrics(self, level, message, values, t_ns):
         """``analysis/metrics``: the analyzer's level, message and values (strings parsed to numbers)."""
-        parsed = {}
-        for k, v in values.items():
-            try:
-                parsed[k] = _finite(v)
-            except (TypeError, ValueError):
-                parsed[k] = v
+        parsed = {k: _number(v) for k, v in values.items()}
         with self._lock:
             self._metrics = {'level': LEVELS.get(level, str(level)), 'message': message, 'values': parsed}
             residual = parsed.get('residual_rms_m')
@@ -212,7 +249,7 @@ class DashboardState:
             self._series.append(point)
             while self._series and point['t_s'] - self._series[0]['t_s'] > self.series_s:
                 self._series.popleft()
-            self._newest(t0_ns + len(input_torque_nm) / fs_hz * 1e9)
+            self._newest(t0_ns + len(input_torque_nm) / fs_hz * 1e9, t0_ns)
 
     def on_drive_command(self, speed_reference_rpm, enabled):
         with self._lock:
@@ -245,8 +282,12 @@ class DashboardState:
         self._alarms.append({'source': source, 'level': LEVELS.get(level, str(level)), 'message': message,
                              't_s': t_ns * 1e-9, 'wall_time_s': time.time()})
 
-    def _newest(self, t_ns):
+    def _newest(self, t_ns, t0_ns=None):
+        """A block of samples ``t0_ns`` .. ``t_ns`` came; caller holds the lock."""
         self.counters['messages'] += 1
+        first = int(t_ns if t0_ns is None else t0_ns)
+        if self.start_ns is None or first < self.start_ns:
+            self.start_ns = first
         if self.newest_ns is None or t_ns > self.newest_ns:
             self.newest_ns = int(t_ns)
             self.received_wall_s = time.time()
@@ -284,4 +325,9 @@ class DashboardState:
                     'dte': dte, 'spectra': dict(self._spectra), 'metrics': dict(self._metrics),
                     'series': series, 'status': dict(self._status), 'alarms': list(self._alarms),
                     'teeth': self.teeth, 'clock': self.clock,
+                    'start_time_s': None if self.start_ns is None else self.start_ns * 1e-9,
+                    'indicators': dict(self._indicators),
+                    'order_track': {'pinion_speed_rpm': [p['pinion_speed_rpm'] for p in self._order_track],
+                                    'amplitude_m_s2': [[p['amplitude'][k] for p in self._order_track]
+                                                       for k in range(ORDER_TRACK_HARMONICS)]},
                     'counters': dict(self.counters)}

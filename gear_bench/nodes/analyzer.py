@@ -108,15 +108,17 @@ STANDING_RPM = 0.5
 
 
 def _level(metrics):
-    """(level, message) of an update: turning forward, standing, turning backward, and whether the
-    accelerometer's peak is the mesh frequency the encoders give."""
+    """(level, message) of an update: turning forward or standing (OK), turning backward, or, at a steady
+    speed (the window's two halves within the tolerance), an accelerometer peak that is not the mesh
+    frequency the encoders give (WARN)."""
     f1 = metrics['pinion_frequency_hz']
     if math.isnan(f1) or abs(f1) * 60.0 < STANDING_RPM:
-        return WARN, 'shafts not turning: no mesh-order metrics'
+        return OK, 'shafts not turning: no mesh-order metrics'        # a bench at rest: a state, no alarm
     if f1 < 0:
         return WARN, 'pinion turning backward (%.2f rpm): mesh-order metrics need forward rotation' % (60.0 * f1)
     mismatch, tolerance = metrics['mesh_frequency_mismatch_pct'], metrics['mesh_frequency_tolerance_pct']
-    if not math.isnan(mismatch) and abs(mismatch) > tolerance:
+    steady = abs(metrics.get('speed_change_pct', 0.0)) <= tolerance       # NaN: not measured, not steady
+    if not math.isnan(mismatch) and abs(mismatch) > tolerance and steady:
         return WARN, ('accelerometer peak at %.1f Hz is %+.1f %% off the encoders\' mesh frequency %.1f Hz '
                       '(tolerance %.1f %%): it is another line (a resonance or a sideband), not the mesh' % (
                           metrics['mesh_frequency_hz'], mismatch, metrics['mesh_frequency_from_encoder_hz'],

@@ -65,6 +65,13 @@ _NUMBER = {'type': 'number'}
 _ARRAY = {'type': 'array', 'items': {'type': 'number'}}
 
 
+def _float_or_text(value):
+    try:
+        return float(value)
+    except ValueError:
+        return value
+
+
 class _Listener(foxglove.ServerListener):
     """The SDK's callbacks (defaults: ignore) with the client-publish ones handed to the bridge."""
 
@@ -151,6 +158,12 @@ class FoxgloveBridge(BenchNode):
         self._log(self._channel(topic, _schema(topic, props)), doc, self.get_clock().now().nanoseconds)
 
     def _on_status(self, topic, msg):
+        if topic == 'analysis/condition_indicators':     # one status per TSA: {tsa: {indicator: value}}
+            doc = {st.name.rsplit('/', 1)[-1]: {kv.key: _float_or_text(kv.value) for kv in st.values}
+                   for st in msg.status}
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            self._log(self._channel(topic, _schema(topic, {k: {'type': 'object'} for k in doc})), doc, stamp)
+            return
         level, message, raw, t_ns = status_fields(msg)
         values = {}
         for key, value in raw.items():

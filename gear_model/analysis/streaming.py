@@ -142,10 +142,16 @@ class StreamingAnalyzer:
         m = dict.fromkeys(('dte_mean_m', 'dte_rms_m', 'max_dte_m', 'dte_p2p_m', 'accel_rms_m_s2',
                            'pinion_frequency_hz', 'mesh_frequency_hz', 'mesh_frequency_from_encoder_hz',
                            'dominant_mesh_harmonic', 'residual_rms_m', 'residual_mean_m',
-                           'window_s', 'mesh_frequency_mismatch_pct', 'mesh_frequency_tolerance_pct'), float('nan'))
+                           'window_s', 'mesh_frequency_mismatch_pct', 'mesh_frequency_tolerance_pct',
+                           'speed_change_pct'), float('nan'))
         m['residual_summary'] = ''
         t0, dte, f1 = self._filtered_dte()
         if dte is not None:
+            _, enc = self._enc.window()
+            half = enc.shape[0] // 2
+            if f1 > 0 and half > 2:     # the speed's change over the window: a peak is judged when it is steady
+                m['speed_change_pct'] = 100.0 * (self._pinion_frequency(enc[half:, 0])
+                                                 / self._pinion_frequency(enc[:half, 0]) - 1.0)
             m.update(dte_mean_m=float(dte.mean()), dte_rms_m=float(dte.std()), max_dte_m=float(dte.max()),
                      dte_p2p_m=float(np.ptp(dte)), pinion_frequency_hz=f1,
                      mesh_frequency_from_encoder_hz=f1 * self.z1, window_s=dte.size / self.fs)

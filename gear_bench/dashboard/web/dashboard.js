@@ -10,14 +10,35 @@ const dashboard = window.dashboard = {
 const WIDTH = () => Math.max(480, Math.floor(document.querySelector('main').clientWidth / 2) - 40);
 const plots = {};
 
-// y labels of SI values of any magnitude (DTE in m is ~1e-5): 3 significant digits, exponent when small
-const siValues = (u, vals) => vals.map((v) => (v === 0 || Math.abs(v) >= 0.01) ? +v.toPrecision(3) : v.toExponential(2));
+// engineering notation with an SI prefix: eng(1.23e-6, 'm') = '1.23 µm'
+const PREFIXES = {'-18': 'a', '-15': 'f', '-12': 'p', '-9': 'n', '-6': 'µ', '-3': 'm', '0': '', '3': 'k', '6': 'M', '9': 'G'};
+function eng(v, unit, digits) {
+  if (v === null || v === undefined || Number.isNaN(v)) return '-';
+  if (typeof v !== 'number') return String(v);
+  const u = unit || '';
+  if (v === 0 || !Number.isFinite(v)) return String(v) + (u ? ' ' + u : '');
+  const exp = Math.max(-18, Math.min(9, 3 * Math.floor(Math.log10(Math.abs(v)) / 3)));
+  const prefixed = u && u !== '1' && u !== '%' && u !== 'rpm' && u !== 'dB';
+  if (!prefixed) return Number(v).toPrecision(digits || 3) + (u && u !== '1' ? ' ' + u : '');
+  return (v / 10 ** exp).toPrecision(digits || 3) + ' ' + PREFIXES[String(exp)] + u;
+}
+// the unit a key names by its suffix (docs: units in every key), and the name without it
+const UNIT_SUFFIXES = [['_m_s2', 'm/s²'], ['_m2_s4', 'm²/s⁴'], ['_m2', 'm²'], ['_nm', 'N m'], ['_n_m', 'N m'],
+  ['_rpm', 'rpm'], ['_hz', 'Hz'], ['_pct', '%'], ['_ns', 'ns'], ['_s', 's'], ['_m', 'm']];
+function unitOf(key) {
+  for (const [suffix, unit] of UNIT_SUFFIXES) {
+    if (key.endsWith(suffix)) return [key.slice(0, -suffix.length), unit];
+  }
+  return [key, ''];
+}
+// y labels of SI values of any magnitude (DTE in m is ~1e-5), in engineering notation
+const siValues = (unit) => (u, vals) => vals.map((v) => eng(v, unit));
 
-function makePlot(id, series, opts) {
+function makePlot(id, series, opts, unit) {
   const el = document.getElementById(id);
   const o = Object.assign({width: id === 'dte-plot' ? WIDTH() * 2 : WIDTH(), height: 220,
     scales: {x: {time: false}}, series: [{label: 'x'}].concat(series), legend: {live: false},
-    axes: [{}, {values: siValues, size: 70}]}, opts || {});
+    axes: [{label: 'time since start [s]'}, {values: siValues(unit), size: 80}]}, opts || {});
   plots[id] = new uPlot(o, [[]].concat(series.map(() => [])), el);
   return plots[id];
 }
@@ -56,7 +77,7 @@ function spectrumPlot(id, key, unit) {
 
 function init() {
   makePlot('dte-plot', [{label: 'measured DTE [m]', stroke: '#1565c0', width: 1},
-                        {label: 'model DTE [m]', stroke: '#e65100', width: 1}]);
+                        {label: 'model DTE [m]', stroke: '#e65100', width: 1}], null, 'm');
   spectrumPlot('dte-spectrum', 'dte', 'm');
   spectrumPlot('accel-spectrum', 'accel', 'm/s^2');
   makePlot('speed-plot', [{label: 'pinion speed [rpm]', stroke: '#1565c0'},
@@ -65,7 +86,10 @@ function init() {
                            {label: 'output torque [N m]', stroke: '#6a1b9a'},
                            {label: 'brake setpoint [N m]', stroke: '#2e7d32', dash: [6, 4]}]);
   makePlot('residual-plot', [{label: 'residual RMS [m]', stroke: '#c62828', spanGaps: true,
-                              points: {show: true, size: 4}}]);
+                              points: {show: true, size: 4}}], null, 'm');
+  const colors = ['#1565c0', '#2e7d32', '#6a1b9a', '#c62828', '#ef6c00', '#00838f', '#5d4037', '#455a64'];
+  makePlot('order-plot', colors.map((c, i) => ({label: (i + 1) + ' fm [m/s²]', stroke: c, width: 1, spanGaps: true})),
+    {scales: {x: {time: false}, y: {distr: 3}}, axes: [{label: 'pinion speed [rpm]'}, {values: decadeValues, size: 60}]});
   document.getElementById('dte-axis').onchange = (e) => { dashboard.axes.dte = e.target.value; redraw(); };
   document.querySelectorAll('.spectrum-axis').forEach((s) => {
     s.onchange = (e) => { dashboard.axes.spectrum[e.target.dataset.key] = e.target.value; redraw(); };
@@ -112,6 +136,34 @@ function connect() {
 
 function num(v, digits) { return (v === null || v === undefined || Number.isNaN(v)) ? '-' : Number(v).toPrecision(digits || 4); }
 
+// seconds since the first sample the dashboard saw (bench time), for every time axis and label
+function sinceStart(s, t) { return (t === null || t === undefined || s.start_time_s === null) ? null : t - s.start_time_s; }
+
+const INDICATORS = ['fm0', 'fm4', 'na4', 'm6a', 'm8a', 'energy_ratio', 'sideband_level_factor', 'sideband_index_m',
+  'sideband_index_m_s2'];
+
+function drawIndicators(s) {
+  const table = document.getElementById('indicators');
+  table.innerHTML = '';
+  const tsas = Object.keys(s.indicators || {});
+  document.getElementById('indicators-section').hidden = !tsas.length;
+  if (!tsas.length) return;
+  const head = table.insertRow();
+  ['TSA', 'FM0', 'FM4', 'NA4', 'M6A', 'M8A', 'energy ratio', 'SB level', 'SB index'].forEach((h) => {
+    const th = document.createElement('th'); th.textContent = h; head.appendChild(th);
+  });
+  tsas.forEach((tsa) => {
+    const v = s.indicators[tsa];
+    const row = table.insertRow();
+    row.insertCell().textContent = tsa.replace('_', ' / ');
+    INDICATORS.forEach((k) => {
+      if (!(k in v)) return;
+      const [, unit] = unitOf(k);
+      row.insertCell().textContent = eng(v[k], k.startsWith('sideband_index') ? unit : '1');
+    });
+  });
+}
+
 function markers(key, s, spectrum) {
   const v = s.metrics.values || {};
   const fm = spectrum.mesh_frequency_hz || v.mesh_frequency_from_encoder_hz;
@@ -130,11 +182,15 @@ function markers(key, s, spectrum) {
 function redraw() {
   const s = dashboard.snapshot;
   if (!s) return;
-  document.getElementById('bench-time').textContent = num(s.bench_time_s, 6);
+  const elapsed = sinceStart(s, s.bench_time_s);
+  document.getElementById('bench-time').textContent = elapsed === null ? '-' : elapsed.toFixed(2);
+  document.getElementById('clock-time').textContent = (s.clock === 'wall' && s.bench_time_s)
+    ? new Date(s.bench_time_s * 1000).toISOString().slice(11, 19) + ' UTC' : '';
   document.getElementById('updates').textContent = dashboard.updates;
   // DTE trace
   const dte = s.dte;
-  const x = dashboard.axes.dte === 'angle' && dte.pinion_angle_rad.length ? dte.pinion_angle_rad : dte.t_s;
+  const x = dashboard.axes.dte === 'angle' && dte.pinion_angle_rad.length ? dte.pinion_angle_rad
+    : dte.t_s.map((t) => sinceStart(s, t));
   plots['dte-plot'].setData([x, dte.dte_m, dte.predicted_dte_m || dte.t_s.map(() => null)]);
   // spectra
   [['dte', 'dte-spectrum'], ['accel', 'accel-spectrum']].forEach(([key, id]) => {
@@ -147,9 +203,18 @@ function redraw() {
     plots[id].setData([f.slice(1), sp.amplitude.slice(1).map((a) => Math.max(a, 1e-15))]);
   });
   const se = s.series;
-  plots['speed-plot'].setData([se.t_s, se.pinion_speed_rpm, se.speed_setpoint_rpm]);
-  plots['torque-plot'].setData([se.t_s, se.input_torque_nm, se.output_torque_nm, se.brake_setpoint_nm]);
-  plots['residual-plot'].setData([se.t_s, se.residual_rms_m]);
+  const ts = se.t_s.map((t) => sinceStart(s, t));
+  plots['speed-plot'].setData([ts, se.pinion_speed_rpm, se.speed_setpoint_rpm]);
+  plots['torque-plot'].setData([ts, se.input_torque_nm, se.output_torque_nm, se.brake_setpoint_nm]);
+  plots['residual-plot'].setData([ts, se.residual_rms_m]);
+  // live order-vs-speed track: the acceleration's mesh harmonics against the pinion speed (sorted by speed)
+  const track = s.order_track || {pinion_speed_rpm: [], amplitude_m_s2: []};
+  const idx = track.pinion_speed_rpm.map((_, i) => i).sort((a, b) => track.pinion_speed_rpm[a] - track.pinion_speed_rpm[b]);
+  plots['order-plot'].setData([idx.map((i) => track.pinion_speed_rpm[i])].concat(
+    track.amplitude_m_s2.map((a) => idx.map((i) => (a[i] > 0 ? a[i] : null)))));
+  const speeds = track.pinion_speed_rpm;
+  document.getElementById('order-section').hidden = !(speeds.length > 1 && Math.max(...speeds) - Math.min(...speeds) > 20);
+  drawIndicators(s);
   document.getElementById('residual-section').hidden = !se.residual_rms_m.some((v) => v !== null);
   // statuses, metrics, alarms
   const st = document.getElementById('statuses');
@@ -167,15 +232,18 @@ function redraw() {
   table.innerHTML = '';
   Object.entries(s.metrics.values || {}).forEach(([k, v]) => {
     const row = table.insertRow();
-    row.insertCell().textContent = k;
-    row.insertCell().textContent = typeof v === 'number' ? num(v) : String(v);
+    const [name, unit] = unitOf(k);
+    row.insertCell().textContent = name;
+    row.insertCell().textContent = v === null ? '-' : (k === 'newest_sample_ns' ? String(v)
+      : (typeof v === 'number' ? eng(v, unit) : String(v)));
   });
   const ul = document.getElementById('alarms');
   ul.innerHTML = '';
   s.alarms.slice().reverse().forEach((a) => {
     const li = document.createElement('li');
     li.className = a.message.startsWith('refused') ? 'refusal' : a.level;
-    li.textContent = num(a.t_s, 6) + ' s ' + a.source + ' ' + a.level + ': ' + a.message;
+    const at = sinceStart(s, a.t_s);
+    li.textContent = (at === null ? '-' : at.toFixed(2)) + ' s ' + a.source + ' ' + a.level + ': ' + a.message;
     ul.appendChild(li);
   });
   document.getElementById('control').hidden = !s.server.control;
