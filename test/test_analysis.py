@@ -170,6 +170,24 @@ def test_streaming_analyzer_on_known_blocks():
     assert sa.metrics()['window_s'] == pytest.approx(0.01)
 
 
+def test_streaming_speed_change_from_rest_and_in_a_run_up():
+    """A window whose first half stood still gives no speed change (it used to divide by zero and stop
+    the analyzer at a start from rest); a run-up 300 -> 600 rpm over the window is measured as such."""
+    t = np.arange(FS) / FS
+    w = 2 * np.pi * 10.0
+    for th1, expected in ((np.where(t < 0.5, 0.0, w * (t - 0.5)), None),
+                          (2 * np.pi * (5.0 * t + 2.5 * t ** 2), 100.0 * (8.75 / 6.25 - 1.0))):
+        sa = StreamingAnalyzer(RB1, RB2, Z1, Z2, FS, window_s=1.0)
+        q1, q2 = quantize(th1), quantize(th1 * RB1 / RB2)
+        for i in range(0, t.size, 500):
+            sa.push_encoders(i * 20_000, q1[i:i + 500], q2[i:i + 500])
+        change = sa.metrics()['speed_change_pct']
+        if expected is None:
+            assert np.isnan(change)
+        else:
+            assert change == pytest.approx(expected, abs=1.0)
+
+
 def test_streaming_residual_names_what_the_prediction_lacks():
     def measured(th1, th2):
         return 3e-5 + 4e-6 * np.cos(Z1 * th1) + 3e-6 * np.cos(th1 + 1.0)

@@ -300,3 +300,41 @@ def test_update_level_uses_the_speed_magnitude_and_flags_a_peak_off_the_mesh_fre
     # while the speed still moves (a run-up, the start): the peak lags the encoders' mean, not judged
     assert _level(_metrics(mesh_frequency_hz=78.4, mesh_frequency_from_encoder_hz=72.3, mesh_frequency_mismatch_pct=8.5,
                            speed_change_pct=12.0))[0] == OK
+
+
+def test_ros2_param_set_changes_the_drive_setpoint_and_ramp_through_the_interlocks():
+    """What `ros2 param set /bench/servo_drive setpoint_rpm 300` asks the running node (its set_parameters
+    service): a setpoint within the interlocks and a ramp rate in range are taken, a setpoint above the
+    brake's speed, a ramp out of range and a read-only parameter refused with the reason."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    proc = subprocess.Popen([sys.executable, '-m', 'gear_bench.nodes.servo_drive', '--ros-args', '-r', '__ns:=/bench'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rclpy.init()
+    node = rclpy.create_node('param_setter')
+
+    def set_one(name, value):
+        kind = ParameterType.PARAMETER_STRING if isinstance(value, str) else ParameterType.PARAMETER_DOUBLE
+        msg = ParameterMsg(name=name, value=ParameterValue(type=kind, **(
+            {'string_value': value} if isinstance(value, str) else {'double_value': float(value)})))
+        future = client.call_async(SetParameters.Request(parameters=[msg]))
+        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+        return future.result().results[0]
+
+    try:
+        client = node.create_client(SetParameters, '/bench/servo_drive/set_parameters')
+        assert client.wait_for_service(timeout_sec=30), proc.stderr.read() if proc.poll() is not None else ''
+        results = {case: set_one(*case) for case in (('setpoint_rpm', 300.0), ('setpoint_rpm', 5000.0),
+                                                     ('ramp_rate_rpm_per_s', 300.0), ('ramp_rate_rpm_per_s', 0.0),
+                                                     ('scenario', 'x.yaml'))}
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    assert exited_cleanly('servo_drive', proc.returncode, err), err
+    assert results['setpoint_rpm', 300.0].successful and results['ramp_rate_rpm_per_s', 300.0].successful
+    refused = results['setpoint_rpm', 5000.0]
+    assert not refused.successful and 'above 800 rpm' in refused.reason, refused.reason
+    assert not results['ramp_rate_rpm_per_s', 0.0].successful                 # below its range [1, 1e5]
+    assert not results['scenario', 'x.yaml'].successful and 'read-only' in results['scenario', 'x.yaml'].reason

@@ -368,7 +368,8 @@ def test_lockstep_plant_is_a_pure_function_of_the_commands(run):
     scenario = load_scenario(run.scenario)
     first = scenario.operating_points[0]
     plant = BenchPlant(scenario.plant_model(), FS, first.input_torque_nm, first.pinion_speed_rpm, True,
-                       p['operating_point_update_s'], p['operating_point_tolerance'], p['speed_loop_bandwidth_hz'])
+                       p['operating_point_update_s'], p['operating_point_tolerance'], p['speed_loop_bandwidth_hz'],
+                       drag_torque_nm=p['drag_torque_nm'])
     reference = {b.seq: speed_reference_rad_s(b.channel('speed_reference[rpm]')[0], b.channel('drive_enabled[-]')[0])
                  for b in run.blocks['drive/block']}
     brake = {b.seq: b.data[0, 0] for b in run.blocks['brake/block']}

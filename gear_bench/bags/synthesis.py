@@ -26,7 +26,7 @@ from gear_model.bench import chain
 from gear_model.bench.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, RPM_TO_RAD_S,
                                         BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
                                         ServoDriveParameters, speed_reference_rad_s)
-from gear_model.bench.bench_plant import BenchPlant
+from gear_model.bench.bench_plant import BEARING_DRAG_NM, BenchPlant
 from gear_model.physics.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
 from gear_model.physics.parameters import ParameterError, default_config_path
 from gear_model.bench.sensors import AccelerometerModel, EncoderModel, TorqueMeterModel
@@ -193,7 +193,8 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
                        window_s=plant_params.get('operating_point_update_s', 0.5),
                        tolerance=plant_params.get('operating_point_tolerance', 0.05),
                        speed_loop_bandwidth_hz=speed_loop_bandwidth_hz,
-                       initial_pinion_angle_rad=float(initial_pinion_angle_rad), drive_loop=drive_loop)
+                       initial_pinion_angle_rad=float(initial_pinion_angle_rad), drive_loop=drive_loop,
+                       drag_torque_nm=plant_params.get('drag_torque_nm', BEARING_DRAG_NM))
     program = (_program_from_rest if start == 'rest' else _program_rolling)(
         plant, ops, model, n, fs, sensor_config, sensor_parameters)
     streams = {'/bench/daq/encoders': [], '/bench/daq/torque': [], '/bench/daq/accel': []}

@@ -130,6 +130,9 @@ class ParamSpec:
     kind : str, optional
         ``'str[]'`` or ``'float[]'`` for list parameters (inferred from a
         non-empty default).
+    runtime : bool
+        Settable while the node runs (``ros2 param set``; the node checks the new value with
+        its own callback); every other parameter is read-only after the start.
     """
 
     name: str
@@ -139,6 +142,7 @@ class ParamSpec:
     max_value: float = None
     choices: tuple = None
     kind: object = None
+    runtime: bool = False
 
     @property
     def type_key(self):
@@ -289,7 +293,7 @@ def declare_parameters(node, specs):
     for spec in specs:
         value = spec.check(node_name, overrides.get(spec.name, spec.default))
         descriptor = ParameterDescriptor(name=spec.name, type=_TYPES[spec.type_key][0],
-                                         description=spec.description, read_only=True,
+                                         description=spec.description, read_only=not spec.runtime,
                                          additional_constraints=spec.valid_text())
         _set_range(descriptor, spec)
         node.declare_parameter(spec.name, Parameter(spec.name, value=value).value,

@@ -40,7 +40,7 @@ from gear_bench.node_support.common import (BenchNode, ERROR, OK, WARN, NodePara
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model import effects
 from gear_model.bench.actuators import PLC_IO_DELAY_SCANS, RPM_TO_RAD_S, load_scenario, speed_reference_rad_s
-from gear_model.bench.bench_plant import BenchPlant
+from gear_model.bench.bench_plant import BEARING_DRAG_NM, BenchPlant
 from gear_model.physics.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
 from gear_model.physics.model import GearPairModel
 from gear_model.physics.parameters import ParameterError
@@ -72,6 +72,9 @@ PARAMETERS = (
               'speed loop following the speed reference [Hz]: plant mode, the servo drive\'s own loop '
               '(speed mode, too fast for the 10 ms PLC scan: integrated with the plant); predictor mode, '
               'the model\'s virtual loop on the measured speed', min_value=0.1, max_value=1000.0),
+    ParamSpec('drag_torque_nm', BEARING_DRAG_NM, 'plant mode: bearing and seal drag of the shafts on the wheel '
+              '[N m] (gear_model.bench.bench_plant.BEARING_DRAG_NM): what brings an unloaded bench to rest',
+              min_value=0.0, max_value=10.0),
     ParamSpec('clock_period_s', 0.05, 'lockstep: bench time between /clock messages [s], rounded to '
               'whole blocks (every node with use_sim_time takes each one: about 70 us of CPU apiece)',
               min_value=0.0, max_value=1.0),
@@ -91,8 +94,12 @@ COMMAND_TIMEOUT_BLOCKS = 50
 #: real time: the first second of blocks (compiled kernels warming, discovery settling): an overrun or a
 #: late command then is counted (``startup_overruns``, ``startup_late_commands``) but raises no WARN
 STARTUP_BLOCKS = 100
-#: real time: an overrun or a late command in the last this-many blocks (1 s) makes the status WARN
+#: real time: an overrun, or late commands on more than LATE_COMMAND_WARN_FRACTION of the blocks, in the
+#: last this-many blocks (1 s) makes the status WARN
 RECENT_BLOCKS = 100
+#: a late command runs a block on the command of the block before (10 ms old): now and then it is jitter
+#: between processes (0-5 of 2000 on an idle machine), on more than a tenth of the blocks a starved node
+LATE_COMMAND_WARN_FRACTION = 0.1
 #: the plant's input without that controller: drive output off (coasting), brake released
 _SAFE_COMMAND = {'drive': None, 'brake': 0.0}
 _SAFE_STATE = {'drive': 'drive output off, the pinion coasts', 'brake': 'brake released (no excitation)'}
@@ -136,7 +143,7 @@ class GearPairNode(BenchNode):
             self.plant = build_physics(
                 self, BenchPlant, scenario.plant_model(), p.sample_rate_hz, first.input_torque_nm,
                 first.pinion_speed_rpm, True, p.operating_point_update_s, p.operating_point_tolerance,
-                p.speed_loop_bandwidth_hz)
+                p.speed_loop_bandwidth_hz, drag_torque_nm=p.drag_torque_nm)
             self.plant.stepper.warm_up()     # the first kernel call would make block 0 late by ~0.1 s
             self._out_pub = self.create_publisher(Float64MultiArray, 'truth/plant', BLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, '/clock', DEFAULT_QOS) if self.lockstep else None
@@ -448,7 +455,7 @@ class GearPairNode(BenchNode):
         wall = 0.0 if self.t_start is None else time.monotonic() - self.t_start
         bench_s = self.blocks * self.block_ns * 1e-9
         recent_overruns, recent_late = self._recent_late()
-        lagging = recent_overruns > 0 or recent_late > 0
+        lagging = recent_overruns > 0 or recent_late > LATE_COMMAND_WARN_FRACTION * RECENT_BLOCKS
         stalled = self.waiting_for.startswith('waiting for') and self.blocks > 0
         # predictor: WARN for a second of blocks after a rejected or missing measured block
         bad_data = self.last_problem and self.blocks - self._problem_blocks < PROBLEM_WARN_BLOCKS

@@ -15,9 +15,11 @@ runs far faster than the scan and is integrated with the plant by gear_pair
 the gear input shaft), the ``setpoint_rpm`` parameter, or the ``scenario``
 program. Refused setpoints are logged with the reason and flagged in the status.
 """
+import dataclasses
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
 from std_msgs.msg import Float64, Float64MultiArray
 
 from gear_bench.node_support.common import (BenchNode, ERROR, OK, WARN, ParamSpec, build_physics, declare_parameters,
@@ -25,15 +27,21 @@ from gear_bench.node_support.common import (BenchNode, ERROR, OK, WARN, ParamSpe
                                     topic_publishers)
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
 from gear_model.bench.actuators import DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, ServoDrive, ServoDriveParameters
+from gear_model.physics.parameters import ParameterError
 
+
+#: Parameters an operator changes while the drive runs (``ros2 param set``), checked by the drive's interlocks.
+RUNTIME = ('setpoint_rpm', 'ramp_rate_rpm_per_s')
 
 PARAMETERS = (
     ParamSpec('setpoint_rpm', 0.0,
-              'initial speed setpoint at the gear input shaft [rpm]',
-              min_value=0.0, max_value=ServoDriveParameters.RANGES['max_speed_rpm'].high),
+              'speed setpoint at the gear input shaft [rpm]: the initial one, and settable while running '
+              '(the interlocks apply, as to a topic setpoint)',
+              min_value=0.0, max_value=ServoDriveParameters.RANGES['max_speed_rpm'].high, runtime=True),
     ParamSpec('scenario', '',
               'PLC program: scenario YAML path, empty = topic setpoints only'),
-) + tuple(physics_param(ServoDriveParameters, name) for name in ServoDriveParameters.RANGES) + (
+) + tuple(dataclasses.replace(physics_param(ServoDriveParameters, name), runtime=name in RUNTIME)
+          for name in ServoDriveParameters.RANGES) + (
     ParamSpec('status_rate_hz', 10.0,
               'drive/status rate [Hz of bench time]', min_value=0.1, max_value=100.0),
 )
@@ -59,6 +67,7 @@ class ServoDriveNode(BenchNode):
         self._block_pub = self.create_publisher(Float64MultiArray, 'drive/block', BLOCK_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, 'drive/status', DEFAULT_QOS)
         self.create_subscription(Float64MultiArray, 'truth/plant', self._on_plant, BLOCK_QOS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._setpoint_subs = [self.create_subscription(Float64, 'drive/setpoint_rpm', self._on_setpoint,
                                                         DEFAULT_QOS)]
 
@@ -69,6 +78,23 @@ class ServoDriveNode(BenchNode):
         else:
             self.get_logger().warning(reason)
         self._publish_status(self.t_now_ns)
+
+    def _on_set_parameters(self, params):
+        """``ros2 param set``: a setpoint through the interlocks (as a topic setpoint), a ramp rate in its
+        range; anything else is read-only (refused by rclpy before this is called)."""
+        for param in params:
+            if param.name == 'setpoint_rpm':
+                ok, reason = self.drive.request_setpoint(float(param.value), self.bench_time_s)
+                if not ok:
+                    self.get_logger().warning(reason)
+                    return SetParametersResult(successful=False, reason=reason)
+                self.source = 'parameter'
+            elif param.name == 'ramp_rate_rpm_per_s':
+                try:
+                    self.drive.params = dataclasses.replace(self.drive.params, ramp_rate_rpm_per_s=float(param.value))
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
 
     def _run_program(self, t_s):
         if self.program is None or not self.program.running:

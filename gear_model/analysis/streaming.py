@@ -149,9 +149,9 @@ class StreamingAnalyzer:
         if dte is not None:
             _, enc = self._enc.window()
             half = enc.shape[0] // 2
-            if f1 > 0 and half > 2:     # the speed's change over the window: a peak is judged when it is steady
-                m['speed_change_pct'] = 100.0 * (self._pinion_frequency(enc[half:, 0])
-                                                 / self._pinion_frequency(enc[:half, 0]) - 1.0)
+            first = self._pinion_frequency(enc[:half, 0]) if half > 2 else 0.0
+            if f1 > 0 and first > 0:     # the speed's change over the window: a peak is judged when it is steady
+                m['speed_change_pct'] = 100.0 * (self._pinion_frequency(enc[half:, 0]) / first - 1.0)
             m.update(dte_mean_m=float(dte.mean()), dte_rms_m=float(dte.std()), max_dte_m=float(dte.max()),
                      dte_p2p_m=float(np.ptp(dte)), pinion_frequency_hz=f1,
                      mesh_frequency_from_encoder_hz=f1 * self.z1, window_s=dte.size / self.fs)

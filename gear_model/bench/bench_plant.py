@@ -12,11 +12,18 @@ from gear_model.physics.dynamics import (CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_
                                          static_rolling_state)
 from gear_model.physics.parameters import ParameterError
 
-__all__ = ['BenchPlant', 'MIN_OPERATING_TORQUE_NM', 'MIN_OPERATING_SPEED_RPM']
+__all__ = ['BenchPlant', 'MIN_OPERATING_TORQUE_NM', 'MIN_OPERATING_SPEED_RPM', 'BEARING_DRAG_NM']
 
 #: Smallest torque / speed the stiffness is built for (the model needs > 0).
 MIN_OPERATING_TORQUE_NM = 0.1
 MIN_OPERATING_SPEED_RPM = 1.0
+#: Bearing, seal and windage drag of the bench's shafts, referred to the wheel [N m]: what brings an
+#: unloaded bench to rest. Its source: the SKF model of a deep-groove ball bearing's frictional moment,
+#: M = 0.5 mu P d with mu = 0.0015, gives ~3e-3 N m per bearing of the 20 mm shafts at the mesh's
+#: bearing loads; eight bearings (two per gear shaft and per torque meter) and their seals, an assumption,
+#: make 0.05 N m; windage (~rho w^2 r^5, 1e-5 N m at 800 rpm) is negligible. It acts with the brake's
+#: torque on the wheel (-T tanh(w2 / 0.5 rad/s), so it never drives), so the output torque meter reads it.
+BEARING_DRAG_NM = 0.05
 
 
 class BenchPlant:
@@ -46,11 +53,17 @@ class BenchPlant:
     drive_loop : str
         Where the drive's loop closes with a compliant input shaft
         (:data:`gear_model.physics.dynamics.DRIVE_LOOPS`).
+    drag_torque_nm : float
+        Drag added to the load on the wheel [N m] (:data:`BEARING_DRAG_NM` for the bench's plant;
+        0 for a predictor, whose load is the measured output torque, drag included).
     """
 
     def __init__(self, model, sample_rate_hz, input_torque_nm, pinion_speed_rpm, at_rest, window_s,
                  tolerance, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ,
-                 initial_pinion_angle_rad=0.0, drive_loop='motor'):
+                 initial_pinion_angle_rad=0.0, drive_loop='motor', drag_torque_nm=0.0):
+        if not 0.0 <= drag_torque_nm <= 10.0:
+            raise ParameterError('drag_torque_nm', drag_torque_nm, '0 .. 10 N m (bearing and seal drag)')
+        self.drag_torque_nm = float(drag_torque_nm)
         self.stepper = PlantStepper(model, sample_rate_hz,
                                     input_torque_nm=max(abs(input_torque_nm), MIN_OPERATING_TORQUE_NM),
                                     pinion_speed_rpm=max(abs(pinion_speed_rpm), MIN_OPERATING_SPEED_RPM),
@@ -77,8 +90,8 @@ class BenchPlant:
         st.set_state(dict(zip(STATE_KEYS, state), speed_loop_on=False, time_s=0.0))
 
     def advance(self, n_samples, drive_torque_nm, load_torque_nm, speed_reference_rad_s=None):
-        """``PlantStepper.advance`` (load clipped at 0), then the operating-point update."""
-        data = self.stepper.advance(n_samples, drive_torque_nm, max(load_torque_nm, 0.0),
+        """``PlantStepper.advance`` (load clipped at 0, the drag added), then the operating-point update."""
+        data = self.stepper.advance(n_samples, drive_torque_nm, max(load_torque_nm, 0.0) + self.drag_torque_nm,
                                     speed_reference_rad_s=speed_reference_rad_s)
         self._torque_sum += float(np.sum(data[:, CHANNELS.index('input_torque[N*m]')]))
         self._speed_sum += float(np.sum(data[:, CHANNELS.index('pinion_speed[rad/s]')]))
