@@ -35,6 +35,7 @@ BENCHMARKS = {
     'calibrate': ('calibrate_benchmark', 'time a calibration of a 10 s two-load bag'),
     'diagnose': ('diagnose_benchmark', 'time a diagnosis of a 10 s two-load bag'),
     'campaign': ('campaign_benchmark', 'wall time of a 40-bag campaign with 1 and 2 workers'),
+    'orders': ('orders_benchmark', 'time gear-bench orders on a 20 s run-up'),
 }
 #: The names the benchmarks had before `gear-bench benchmark <sub>` (kept for one release, deprecated).
 DEPRECATED = {'bench-benchmark': 'bench', 'calibrate-benchmark': 'calibrate', 'diagnose-benchmark': 'diagnose',
@@ -50,7 +51,7 @@ def main(argv=None):
         if mod is not None:
             mod.add_arguments(sub.add_parser(name, help=help_text))
             modules[name] = mod
-    bench = sub.add_parser('benchmark', help='the benchmarks: plant (default), bench, calibrate, diagnose, campaign')
+    bench = sub.add_parser('benchmark', help='the benchmarks: plant (default), bench, calibrate, diagnose, campaign, orders')
     _module(BENCHMARKS['plant'][0]).add_arguments(bench)
     bench_sub = bench.add_subparsers(dest='benchmark', metavar='BENCHMARK')
     for name, (module, help_text) in BENCHMARKS.items():

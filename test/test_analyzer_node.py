@@ -163,6 +163,8 @@ def test_live_metrics_rate_latency_and_values(analyzer_run):
     assert last['residual_mean_m'] == pytest.approx(-PRED_OFFSET, abs=2e-7)
     assert last['residual_rms_m'] < 3e-7 and words[0].startswith("the residual's energy")
     assert last['dropped_blocks'] == 0 and last['input_torque_nm'] == 5.0
+    # the indicators' own CPU count: measured (not NaN) after their first update, a share of one core
+    assert 0.0 < last['indicators_cpu_percent_of_core'] < 100.0
     assert topics['dte_rms_m'] and topics['dte_rms_m'][-1].data == pytest.approx(last['dte_rms_m'])
     label = spectra[-1].layout.dim[0].label
     assert label.startswith('frequency|f0_hz=0|df_hz=')
@@ -202,7 +204,8 @@ def test_metrics_depend_on_the_data_only_not_on_the_pace():
         out = {}
         for _, msg in metric_updates(received):
             kv = {k.key: k.value for k in msg.status[0].values}
-            out[kv['newest_sample_ns']] = {k: v for k, v in kv.items() if k not in ('latency_s', 'skipped_updates')}
+            out[kv['newest_sample_ns']] = {k: v for k, v in kv.items()
+                                         if k not in ('latency_s', 'skipped_updates', 'indicators_cpu_percent_of_core')}
         return out
 
     slow, fast = by_sample(1.0), by_sample(4.0)

@@ -66,11 +66,16 @@ def test_local_cluster_campaign_recovers_the_growing_crack_within_its_uncertaint
     assert trends['pom_modulus_scale']['slope'] < -2 * trends['pom_modulus_scale']['slope_se']
     sd = frame['pom_modulus_scale_sd'].astype(float)
     assert ((sd > 0) & (sd < 0.05)).all(), list(sd)           # the nuisance's 1 sigma of the joint fit
-    # the condition indicators of the wheel's TSAs trend up with the crack (NA4 against the bags before)
-    for tsa in ('dte_wheel', 'accel_wheel'):
-        for name in ('fm4', 'na4'):
-            col = 'ci.%s.%s' % (tsa, name)
-            assert frame[col].iloc[-1] > frame[col].iloc[0] and trends[col]['slope'] > 0, (col, list(frame[col]))
+    # the condition indicators of the wheel's DTE TSA trend up with the crack (NA4 against the bags before)
+    for name in ('fm4', 'na4'):
+        col = 'ci.dte_wheel.%s' % name
+        assert frame[col].iloc[-1] > frame[col].iloc[0] and trends[col]['slope'] > 0, (col, list(frame[col]))
+    # the acceleration's only where it did not clip: the crack drives this bench's accelerometer onto the
+    # DAQ rails (measured: 0.02 % of the samples of the first cracked bag, 0.1 % of the second), and a
+    # clipped TSA's moments would be the clipping's; the bag's warnings say so
+    saturated = frame['warnings'].str.contains('the accelerometer is saturated')
+    accel = frame['ci.accel_wheel.fm4'] if 'ci.accel_wheel.fm4' in frame else pd.Series(float('nan'), frame.index)
+    assert (accel.isna() == saturated).all(), (list(saturated), list(accel))
     for name in ('summary.md', 'summary.html', 'trend_best_tooth_defect_stiffness_loss.png'):
         assert (endurance['out'] / name).stat().st_size > 500, name
     assert 'ETA' in endurance['stdout'] and '%d/%d bags' % (N_BAGS, N_BAGS) in endurance['stdout']

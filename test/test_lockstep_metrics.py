@@ -5,7 +5,7 @@ residual metrics against a live predictor included.
 Both runs are real node processes started by the launcher and recorded by the
 recorder; the metrics are read back from the bags (analysis/metrics is a
 measured topic). Only the analyzer's wall-clock figures (latency, skipped
-updates) may differ; faster than real time the analyzer skips some updates
+updates, the indicators' CPU share) may differ; faster than real time the analyzer skips some updates
 (docs/analysis.md), so the updates present in both runs are compared, and the
 last one must be in both.
 """
@@ -21,7 +21,7 @@ DURATION_S = 10.0
 PREDICTOR_MODEL = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                'config', 'models', 'paper.yaml')
 #: metrics that measure the wall clock, not the bench
-PACE_DEPENDENT = ('latency_s', 'skipped_updates')
+PACE_DEPENDENT = ('latency_s', 'skipped_updates', 'indicators_cpu_percent_of_core')
 
 
 def analyzer_metrics(bag):

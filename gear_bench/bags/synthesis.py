@@ -159,7 +159,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     initial_pinion_angle_rad : float
         ``start='rolling'``: pinion angle at the first sample [rad].
     speed_loop_bandwidth_hz : float, optional
-        The drive's speed loop (default: ``drive_speed_loop_bandwidth_hz`` of
+        The drive's speed loop (default: ``speed_loop_bandwidth_hz`` of
         the gear_pair section, else the kernel's default).
     record_sensor_parameters : bool
         Write the sensor nodes' parameters to ``daq/sensor_parameters`` as the
@@ -188,7 +188,7 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
     accel = AccelerometerModel.from_mapping(dict(mappings['accelerometer'], seed=int(seed) + 1), sample_rate_hz=fs)
     plant_params = _node_mapping(sensor_config, 'gear_pair', sensor_parameters)
     if speed_loop_bandwidth_hz is None:
-        speed_loop_bandwidth_hz = plant_params.get('drive_speed_loop_bandwidth_hz', DEFAULT_SPEED_LOOP_BANDWIDTH_HZ)
+        speed_loop_bandwidth_hz = plant_params.get('speed_loop_bandwidth_hz', DEFAULT_SPEED_LOOP_BANDWIDTH_HZ)
     plant = BenchPlant(model, fs, ops[0].input_torque_nm, ops[0].pinion_speed_rpm, at_rest=start == 'rest',
                        window_s=plant_params.get('operating_point_update_s', 0.5),
                        tolerance=plant_params.get('operating_point_tolerance', 0.05),

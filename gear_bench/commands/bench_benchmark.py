@@ -4,7 +4,8 @@
    time; CPU % of each node process from /proc/<pid>/stat (utime + stime over
    the wall time from 1 s of bench time to the end of the integration), overrun / lag / late-command counters
    from the nodes' status topics, recorder counts (missing blocks) and the
-   analyzer's ``dropped_blocks``: both are drops.
+   analyzer's ``dropped_blocks``: both are drops; and the analyzer's own count of the CPU its
+   condition-indicator updates take (``indicators_cpu_percent_of_core`` on analysis/metrics).
 2. Lockstep, speed_up 0 (as fast as possible): bench seconds per wall second
    from gear_pair/status (bench time vs wall receive time, after 1 s of bench
    time), and the recorder's missing blocks. If
@@ -118,6 +119,12 @@ class Monitor:
                     out[topic] = vals
         return out
 
+    def metric(self, key):
+        """The analyzer's last reported ``key`` on analysis/metrics (None if not reported)."""
+        msg = self.status.get('analysis/metrics')
+        values = {kv.key: kv.value for st in (msg.status if msg else ()) for kv in st.values}
+        return float(values[key]) if key in values else None
+
     def speed_up(self, duration_s, warm_up_s=1.0):
         """Bench seconds per wall second between bench time ``warm_up_s`` and the end of the run."""
         s = [x for x in self.bench_time_samples if warm_up_s <= x[1] < duration_s - 1e-9]
@@ -192,7 +199,8 @@ def _run(scenario, duration_s, speed_up, workdir, tag, dashboard=False):
         raise BenchError('; '.join(bench.failures()))
     drops = _drops(bench)
     analyzer_drops = int(counters.get('analysis/metrics', {}).get('dropped_blocks', 0))
-    return {'cpu_percent': cpu, 'cpu_total_percent': round(sum(cpu.values()), 1),
+    indicators = monitor.metric('indicators_cpu_percent_of_core')
+    return {'indicators_cpu_percent_of_core': None if indicators is None else round(indicators, 2), 'cpu_percent': cpu, 'cpu_total_percent': round(sum(cpu.values()), 1),
             'status_counters': counters, 'recorder': drops, 'analyzer_dropped_blocks': analyzer_drops,
             'dropped_blocks': sum(d['missing_blocks'] or 0 for d in drops.values()) + analyzer_drops,
             'measured_speed_up': None if speed is None else round(speed, 2), 'page': page}
@@ -391,6 +399,8 @@ def run(args):
     print('  %-14s %6.1f %% of %d00 %%' % ('total', rt['cpu_total_percent'], result['cores']))
     print('  status counters: %s' % json.dumps(rt['status_counters'], sort_keys=True))
     print('  dropped blocks (recorder + analyzer): %d' % rt['dropped_blocks'])
+    print('  condition indicators (1 Hz updates, the analyzer\'s thread CPU time per bench time): %s %% '
+          'of one core (target <= 5 %%)' % rt['indicators_cpu_percent_of_core'])
     for t in result['lockstep']:
         print('lockstep speed_up=%s: %s x real time, dropped blocks %d, CPU %% per node: %s, total %.1f %%' % (
             t['requested_speed_up'], t['measured_speed_up'], t['dropped_blocks'],

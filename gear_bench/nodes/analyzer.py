@@ -13,7 +13,8 @@ Publishes (relative to the namespace):
   the encoder DTE ``rb1 theta1 - rb2 theta2`` per sample (counting bias removed).
 - ``analysis/metrics`` (diagnostic_msgs/DiagnosticArray): every metric as
   ``key`` = ``name_unit`` -> value, incl. ``latency_s`` (node clock at publish
-  minus acquisition time of the newest sample, same clock).
+  minus acquisition time of the newest sample, same clock) and ``indicators_cpu_percent_of_core``
+  (the condition indicators' thread CPU time per bench time so far [% of one core]).
 - ``analysis/<metric>`` (std_msgs/Float64) for plotting: dte_rms_m, max_dte_m,
   dte_mean_m, accel_rms_m_s2, mesh_frequency_hz, latency_s, residual_rms_m, residual_mean_m
   (``residual_summary`` in the metrics says where the residual's energy is). The residual
@@ -156,6 +157,8 @@ class AnalyzerNode(BenchNode):
         self.dropped_blocks = 0
         self.ignored_blocks = 0       # a block for a seq already processed, or twice: not used
         self.skipped_updates = 0
+        self.indicator_cpu_s = 0.0    # thread CPU time spent on condition-indicator updates [s]
+        self.indicator_bench_s = 0.0  # bench time those updates covered [s]
         self.last_update_wall_s = -math.inf
         self.deferred_seq = None      # a skipped update, published if no newer block follows
         self.dte_seq = 0              # seq of analysis/dte: counts the blocks of that topic
@@ -248,7 +251,8 @@ class AnalyzerNode(BenchNode):
                                'output_torque_nm': float(b.channel('output_torque').mean()),
                                'pinion_speed_rpm': float(b.channel('input_speed').mean())}
             if seq % self.params.indicator_period_blocks == self.params.indicator_period_blocks - 1:
-                self._publish_indicators()
+                b = pair.get('enc') or pair.get('acc')
+                self._publish_indicators(b.n_samples / b.fs_hz if b is not None else 0.0)
             if seq % self.params.publish_period_blocks == self.params.publish_period_blocks - 1:
                 now_s = time.monotonic()
                 if now_s - self.last_update_wall_s < self.params.min_update_interval_s:
@@ -290,8 +294,17 @@ class AnalyzerNode(BenchNode):
             self.last_update_wall_s = time.monotonic()
             self._publish()
 
-    def _publish_indicators(self):
-        """The condition indicators of the window (nothing until it holds a revolution of each shaft)."""
+    def _publish_indicators(self, block_s):
+        """The condition indicators of the window (nothing until it holds a revolution of each shaft);
+        their CPU time is counted against the ``block_s`` [s] of bench time between updates."""
+        start = time.thread_time()
+        try:
+            self._compute_and_publish_indicators()
+        finally:
+            self.indicator_cpu_s += time.thread_time() - start
+            self.indicator_bench_s += self.params.indicator_period_blocks * block_s
+
+    def _compute_and_publish_indicators(self):
         try:
             indicators = self.analyzer.condition_indicators()
         except ParameterError as exc:
@@ -326,6 +339,8 @@ class AnalyzerNode(BenchNode):
         metrics['newest_sample_ns'] = newest
         metrics['dropped_blocks'] = self.dropped_blocks
         metrics['ignored_blocks'] = self.ignored_blocks
+        metrics['indicators_cpu_percent_of_core'] = (100.0 * self.indicator_cpu_s / self.indicator_bench_s
+                                                     if self.indicator_bench_s > 0 else float('nan'))
         if self.params.predictor_namespace:
             metrics['missing_predictions'] = self.missing_predictions
         metrics['skipped_updates'] = self.skipped_updates
