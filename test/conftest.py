@@ -15,7 +15,8 @@ os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 import pytest  # noqa: E402
 
 #: The test tiers (markers declared in setup.cfg): every module of a tier, in one place. The quick tier
-#: (`scripts/test.sh --quick`) is everything else plus gear_model's doctests.
+#: (`scripts/test.sh --quick`) is everything else plus gear_model's doctests (a test may carry a tier's
+#: marker of its own, e.g. four of the five effect templates of test_user_effects.py are `slow`).
 TIERS = {
     'ros': ('test_nodes.py', 'test_launcher.py', 'test_faults.py', 'test_recorder.py', 'test_analyzer_node.py',
             'test_lockstep_metrics.py', 'test_effect_loop.py', 'test_packaging.py', 'test_dashboard.py'),

@@ -245,14 +245,23 @@ def _cli(*args):
                           timeout=120)
 
 
-def test_benchmarks_are_sub_commands_of_one_command_and_the_old_names_say_they_are_deprecated():
-    listed = _cli('benchmark', '--help')
-    assert listed.returncode == 0
+def _help(capsys, *args):
+    """``gear-bench ARGS --help`` in this process (argparse exits 0 after printing it)."""
+    from gear_bench.cli import main
+    with pytest.raises(SystemExit) as done:
+        main([*args, '--help'])
+    assert done.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_benchmarks_are_sub_commands_of_one_command_and_the_old_names_say_they_are_deprecated(capsys):
+    assert _cli('benchmark', '--help').returncode == 0        # once through the real entry point
+    listed = _help(capsys, 'benchmark')
     for name in ('plant', 'bench', 'calibrate', 'diagnose', 'campaign', 'orders'):
-        assert name in listed.stdout, listed.stdout
+        assert name in listed, listed
     for sub in ('plant', 'bench', 'calibrate', 'diagnose', 'campaign', 'orders'):
-        assert '--json' in _cli('benchmark', sub, '--help').stdout, sub
-    top = _cli('--help').stdout
+        assert '--json' in _help(capsys, 'benchmark', sub), sub
+    top = _help(capsys)
     for old, new in (('bench-benchmark', 'bench'), ('calibrate-benchmark', 'calibrate'),
                      ('diagnose-benchmark', 'diagnose'), ('campaign-benchmark', 'campaign')):
         assert old in top and 'deprecated: gear-bench benchmark %s' % new in ' '.join(top.split()), old

@@ -237,7 +237,8 @@ def test_effects_command_lists_catalogue_and_user_effects():
     assert bad.returncode == 2 and '--effects-dir' in bad.stderr
 
 
-@pytest.mark.parametrize('kind', ['excitation', 'stiffness', 'force', 'dof', 'backlash'])
+@pytest.mark.parametrize('kind', ['excitation'] + [pytest.param(k, marks=pytest.mark.slow)      # one in the quick tier
+                                  for k in ('stiffness', 'force', 'dof', 'backlash')])
 def test_new_effect_template_loads_runs_changes_nothing_and_passes_its_test(tmp_path, kind):
     name = 'my_%s_effect' % kind
     out = cli('new-effect', name, '--kind', kind, '--dir', str(tmp_path))
