@@ -25,7 +25,7 @@
     operating_point_tolerance: 0.05  # relative change that rebuilds stiffness + thermal backlash [-]
     status_rate_hz: 2.0          # gear_pair/status rate [Hz, bench time]
     clock_period_s: 0.05         # lockstep: /clock every 5 blocks (20 Hz of bench time) [s]
-    drag_torque_nm: 0.0             # plant: bearing and seal drag on the wheel [N m] (BEARING_DRAG_NM)
+    drag_torque_nm: 0.05            # plant: bearing and seal drag on the wheel [N m] (BEARING_DRAG_NM)
     speed_loop_bandwidth_hz: 20.0    # plant: the servo drive's speed loop (speed mode, ASSUMED
                                      # auto-tuned bandwidth), integrated with the plant
 

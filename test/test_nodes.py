@@ -586,6 +586,40 @@ def test_drive_refuses_900_rpm_and_the_watchdog_ramps_down(context, tmp_path):
     assert max(speeds[s] for s in speeds if s > 100) < 5.0           # ramped down to standstill
 
 
+def test_a_setpoint_set_with_ros2_param_set_stands_past_the_watchdog(context, tmp_path):
+    """`ros2 param set /bench/servo_drive setpoint_rpm 200` on a running bench (its set_parameters
+    service): the drive runs up to 200 rpm and stays there, three watchdog timeouts on, with no
+    setpoint stream (with the real ros2 CLI it ramped down after 1 s before the fix)."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    collector = Collector(context)
+    procs = Procs(str(tmp_path))
+    common = ['use_sim_time:=true']
+    try:
+        procs.start('servo_drive', 'servo_drive', common + ['watchdog_timeout_s:=0.5'])
+        procs.start('brake', 'brake', common + ['setpoint_nm:=2.0'])
+        procs.start('gear_pair', 'gear_pair', common + [
+            'speed_up:=1.0', 'duration_s:=3.0', "start_subscribers:=['truth/plant=3']"])
+        assert collector.spin_until(lambda: collector.last_seq('drive/block') >= 20, 30.0, procs)
+        client = collector.node.create_client(SetParameters, 'servo_drive/set_parameters')
+        assert client.wait_for_service(timeout_sec=20)
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=200.0)
+        future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(name='setpoint_rpm', value=value)]))
+        assert collector.spin_until(future.done, 20.0, procs) and future.result().results[0].successful
+        set_at = collector.last_seq('drive/block')
+        assert collector.spin_until(lambda: collector.last_seq('drive/block') >= 290, 60.0, procs)
+    finally:
+        exits = procs.stop(lambda name: os_signal.SIGTERM)
+        collector.close()
+    assert all(exited_cleanly(n, code, log) for n, (code, log) in exits.items()), exits
+    after = [m for m in collector.status['drive/status'] if float(status_values(m)['setpoint[rpm]']) == 200.0]
+    assert after and all(status_values(m)['state'] != 'watchdog' for m in collector.status['drive/status'])
+    assert status_values(after[-1])['setpoint_source'] == 'parameter'
+    speeds = {b.seq: b.channel('motor_speed[rpm]')[0] / 5.0 for b in collector.blocks['drive/block']}
+    assert set_at + 150 < 290       # 1.5 s = three timeouts after the set, still at 200 rpm
+    assert all(v == pytest.approx(200.0, rel=0.03) for s, v in speeds.items() if s >= set_at + 150), speeds
+
+
 # ----------------------------------------------------------------------------- parameters
 
 BAD_PARAMETERS = [

@@ -58,6 +58,7 @@ class ServoDriveNode(BenchNode):
             ServoDriveParameters.from_mapping(vars(p)), setpoint_rpm=p.setpoint_rpm))
         self.program = load_program(self, p.scenario)
         self.source = 'program' if self.program else 'parameter'
+        self.standing = False           # a setpoint set with `ros2 param set`: held like the program's
         self.t_first_ns = None
         self.bench_time_s = 0.0         # bench time since the first plant block [s]
         self.t_now_ns = 0               # bench time stamp of the latest scan [ns]
@@ -75,13 +76,15 @@ class ServoDriveNode(BenchNode):
         ok, reason = self.drive.request_setpoint(msg.data, self.bench_time_s)
         if ok:
             self.source = 'topic'
+            self.standing = False
         else:
             self.get_logger().warning(reason)
         self._publish_status(self.t_now_ns)
 
     def _on_set_parameters(self, params):
-        """``ros2 param set``: a setpoint through the interlocks (as a topic setpoint), a ramp rate in its
-        range; anything else is read-only (refused by rclpy before this is called)."""
+        """``ros2 param set``: a setpoint through the interlocks (as a topic setpoint) that then stands (the
+        watchdog is for setpoint streams: it holds until another setpoint comes), a ramp rate in its range;
+        anything else is read-only (refused by rclpy before this is called)."""
         for param in params:
             if param.name == 'setpoint_rpm':
                 ok, reason = self.drive.request_setpoint(float(param.value), self.bench_time_s)
@@ -89,6 +92,7 @@ class ServoDriveNode(BenchNode):
                     self.get_logger().warning(reason)
                     return SetParametersResult(successful=False, reason=reason)
                 self.source = 'parameter'
+                self.standing = True      # an operator's setting, not a controller's stream: no watchdog
             elif param.name == 'ramp_rate_rpm_per_s':
                 try:
                     self.drive.params = dataclasses.replace(self.drive.params, ramp_rate_rpm_per_s=float(param.value))
@@ -104,6 +108,7 @@ class ServoDriveNode(BenchNode):
             ok, reason = self.drive.request_setpoint(0.0 if op is None else self.program.scenario.speed_at(t_s), t_s)
             if ok:
                 self.source = 'program'
+                self.standing = False
             else:
                 self.get_logger().warning('program step %s: %s' % (self.program.step, reason))
         if self.program.running:
@@ -118,6 +123,8 @@ class ServoDriveNode(BenchNode):
         self.bench_time_s = (t_next_ns - self.t_first_ns) * 1e-9
         self.t_now_ns = t_next_ns
         self._run_program(self.bench_time_s)
+        if self.standing:
+            self.drive.feed_watchdog(self.bench_time_s)
         self.cmd = self.drive.scan_plant_block(self.bench_time_s, block.channels, block.data, dt_s)
         t_output_ns = block.t0_ns + PLC_IO_DELAY_SCANS * block.n_samples * block.period_ns
         self._block_pub.publish(block_to_msg(t_output_ns, block.fs_hz, block.seq + PLC_IO_DELAY_SCANS,
