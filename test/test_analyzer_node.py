@@ -253,6 +253,14 @@ def test_a_stalled_input_is_named_and_nothing_is_lost_when_it_resumes():
     assert status.level == DiagnosticStatus.OK, status.message
 
 
+def _stop_client_and_node(node, proc):
+    """Tear down the test's rclpy client node, then SIGINT the node process; its stderr."""
+    node.destroy_node()
+    rclpy.shutdown()
+    proc.send_signal(signal.SIGINT)
+    return proc.communicate(timeout=20)[1]
+
+
 def test_ros2_param_describe_shows_the_ranges_and_that_parameters_are_read_only():
     """What `ros2 param describe /bench/analyzer window_s publish_period_blocks` asks: the node's
     describe_parameters service, answered by the real process."""
@@ -267,10 +275,7 @@ def test_ros2_param_describe_shows_the_ranges_and_that_parameters_are_read_only(
         rclpy.spin_until_future_complete(node, future, timeout_sec=20)
         window, period, gear_pair = future.result().descriptors
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
+        err = _stop_client_and_node(node, proc)
     assert exited_cleanly('analyzer', proc.returncode, err), err
     assert window.read_only and period.read_only and gear_pair.read_only
     assert (window.floating_point_range[0].from_value, window.floating_point_range[0].to_value) == (0.05, 60.0)
@@ -331,10 +336,7 @@ def test_ros2_param_set_changes_the_drive_setpoint_and_ramp_through_the_interloc
                                                      ('ramp_rate_rpm_per_s', 300.0), ('ramp_rate_rpm_per_s', 0.0),
                                                      ('scenario', 'x.yaml'))}
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
+        err = _stop_client_and_node(node, proc)
     assert exited_cleanly('servo_drive', proc.returncode, err), err
     assert results['setpoint_rpm', 300.0].successful and results['ramp_rate_rpm_per_s', 300.0].successful
     refused = results['setpoint_rpm', 5000.0]

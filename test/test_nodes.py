@@ -30,6 +30,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from gear_bench.node_support.common import (EXIT_PARAMETER_ERROR, TEARDOWN_DEADLINE_S, TEARDOWN_DEADLINE_SIGNAL, BenchNode,
                                     SideNode)
 from gear_bench.node_support.ros_io import BLOCK_QOS, DEFAULT_QOS, block_to_msg, msg_to_block
+from gear_bench.nodes.gear_pair import STARTUP_BLOCKS
 from gear_model.bench.actuators import PLC_IO_DELAY_SCANS, BrakeParameters, load_scenario, speed_reference_rad_s
 from gear_model.bench.bench_plant import BenchPlant
 from gear_model.physics.dynamics import CHANNELS
@@ -677,10 +678,14 @@ def test_real_time_mode_paces_on_the_wall_clock_and_reports_its_lag(context, tmp
     assert values['lockstep'] == 'False'
     # running healthy: OK from block 0 on (the start gates' "waiting for" was kept and said WARN);
     # a block late on a loaded machine may say "lagging", which is the truth
-    running = [m.status[0] for m in collector.status['gear_pair/status'] if int(status_values(m)['blocks']) > 0]
-    assert running and all(st.level == DiagnosticStatus.OK or st.message.startswith('lagging')
-                           for st in running), sorted({(st.level, st.message) for st in running})
-    assert sum(st.level == DiagnosticStatus.OK for st in running) >= len(running) / 2
+    running = [m for m in collector.status['gear_pair/status'] if int(status_values(m)['blocks']) > 0]
+    assert running and all(m.status[0].level == DiagnosticStatus.OK or m.status[0].message.startswith('lagging')
+                           for m in running), sorted({(m.status[0].level, m.status[0].message) for m in running})
+    # the first second is the start-up's (counted apart, no WARN); after it, this test's drive and brake,
+    # two processes in real time beside the collector, may be late for many blocks (see below): a WARN then
+    # is the truth, and it says how many
+    startup = [m.status[0] for m in running if int(status_values(m)['blocks']) <= STARTUP_BLOCKS]
+    assert startup and all(st.level == DiagnosticStatus.OK for st in startup), [st.message for st in startup]
     assert {'overruns', 'lag[s]', 'max_lag[s]', 'late_commands', 'real_time_factor[-]'} <= set(values)
     assert float(values['real_time_factor[-]']) == pytest.approx(1.0, abs=0.1)
     # commands are taken after the wait for the block's window: most blocks get their own
