@@ -10,6 +10,7 @@ import yaml
 
 from gear_bench import launcher
 from gear_bench.launcher import Bench, BenchError
+from gear_bench.node_support.common import UNNAMED_PUBLISHER
 from gear_model.bench.actuators import PLC_IO_DELAY_SCANS
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -225,8 +226,10 @@ def test_external_setpoints_a_controller_of_ones_own_drives_the_bench_and_the_ba
             up.kill()
     assert up.returncode == 0, out + err
     drive = [s for s in _statuses(bag, '/bench/drive/status') if s.get('setpoint_source') == 'topic']
-    assert drive and all(s['setpoint_publishers'] == '/bench/external_controller' for s in drive
-                         if float(s['setpoint[rpm]']) > 0)
+    # The first statuses may come before discovery has the controller's node name: listed as unnamed.
+    commanded = [s['setpoint_publishers'] for s in drive if float(s['setpoint[rpm]']) > 0]
+    assert commanded and set(commanded) <= {'/bench/external_controller', UNNAMED_PUBLISHER}, set(commanded)
+    assert commanded.count('/bench/external_controller') >= len(commanded) - 2, commanded
     for rpm in (300.0, 500.0):
         speeds = [float(s['input_speed[rpm]']) for s in drive if float(s['setpoint[rpm]']) == rpm and 'input_speed[rpm]' in s]
         assert speeds and abs(max(speeds) - rpm) < 0.02 * rpm, (rpm, speeds)

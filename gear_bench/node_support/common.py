@@ -332,13 +332,23 @@ def time_msg(t_ns):
     return Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
 
 
+UNKNOWN_GRAPH_NODE_NAME = '_NODE_NAME_UNKNOWN_'
+"""What the DDS graph reports as a publisher's node name before the node's own announcement arrived."""
+UNNAMED_PUBLISHER = 'unnamed (not yet in the ROS graph)'
+"""How a status lists such a publisher: it is named in a later status, once discovery has caught up."""
+
+
 def topic_publishers(node, subscriptions):
     """Fully qualified names of the nodes publishing on the topics of ``subscriptions`` (from the ROS
-    graph), comma-separated and sorted: who commands an actuator, for its status."""
+    graph), comma-separated and sorted: who commands an actuator, for its status. A publisher the graph
+    knows only by its endpoint so far (discovery race) is listed as ``UNNAMED_PUBLISHER``."""
     names = set()
     for sub in subscriptions:
         for info in node.get_publishers_info_by_topic(sub.topic_name):
-            names.add(info.node_namespace.rstrip('/') + '/' + info.node_name)
+            if info.node_name == UNKNOWN_GRAPH_NODE_NAME:
+                names.add(UNNAMED_PUBLISHER)
+            else:
+                names.add(info.node_namespace.rstrip('/') + '/' + info.node_name)
     return ','.join(sorted(names))
 
 
