@@ -104,6 +104,27 @@ def test_an_excess_one_sensor_alone_sees_is_above_the_floor(comparison):
     assert row['above_floor'] and row['sensor'] == 'dte', row
 
 
+def test_the_input_torque_alone_judges_a_shaft_order_only_where_the_model_predicts_it(comparison):
+    """A rigid input shaft's model gives the drive's low-passed torque: torque ripple at a shaft order is
+    the drive answering the gears' motion, not a prediction to judge. It judges the mesh harmonics (an
+    input-shaft resonance's trace) and, with a compliant shaft, every family."""
+    evaluation = comparison.evaluate(MODEL)[0]
+    assert not evaluation.input_torque_resolved
+    residual = comparison.residuals['full']
+    orders = residual.targets[0].measured.orders['pinion']
+    rows = {}
+    for family, label in ((1, 'pinion order 1'), (0, 'mesh harmonics')):
+        sigma2 = float(np.mean(2.0 / residual.weights[0]['torque', 'pinion'][orders % 21 == family]))
+        added = _with_excess(evaluation, comparison, ('torque', 'pinion'), family, 40.0 * sigma2, seed=3)
+        for resolved in (False, True):
+            judged = replace(added, input_torque_resolved=resolved)
+            rows[label, resolved] = next(f for f in family_chi2(judged, comparison) if f['family'] == label)
+    assert not rows['pinion order 1', False]['above_floor'], rows['pinion order 1', False]
+    assert rows['pinion order 1', False]['sensor'] != 'torque'
+    for key in (('pinion order 1', True), ('mesh harmonics', False), ('mesh harmonics', True)):
+        assert rows[key]['above_floor'] and rows[key]['sensor'] == 'torque', (key, rows[key])
+
+
 def test_a_condition_whose_accelerometer_clipped_is_compared_without_its_acceleration(tmp_path):
     # the DAQ's range at +-0.5 g: the plant's mesh acceleration clips on its peaks
     bag = tmp_path / 'clipped'

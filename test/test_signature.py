@@ -77,3 +77,35 @@ def test_the_floor_of_pure_noise_is_the_power_of_its_own_order_amplitudes():
         power = np.abs(sig.spectra['accel', shaft]) ** 2
         ratio = power.mean() / floor.variance['accel', shaft].mean()
         assert ratio == pytest.approx(1.0, rel=0.25), (shaft, ratio)
+
+
+def test_the_counting_floor_follows_the_drive_trains_rigid_body_ripple_that_the_replay_leaves_out():
+    """The replay's pinion follows a smoothed encoder angle; the bench's shafts also carry a rigid-body
+    ripple (a drive loop answering a shaft-order torque). Which counts the samples fall between depends
+    on it: the floor counted on the replay's motion alone misses what the encoders put in the
+    signature, the floor given the measured encoder angle covers it, and leaves the DTE alone."""
+    from gear_model.analysis.residual import order_family
+    from gear_model.analysis.signature import _family_mean, _quantized_signature, quantization_floor, rigid_body_ripple
+    t, th1, th2 = _angles(2.2)
+    count = 2 * math.pi / CPR
+    ripple = 1.5 * count * np.sin(2 * math.pi * 90.0 * t)
+    zeros = np.zeros_like(t)
+    smooth = _replay(t, th1, th2, zeros, zeros, zeros)
+    bench = _replay(t, th1 + ripple, th2 + ripple * Z1 / Z2, zeros, zeros, zeros)
+    measured = (np.floor((th1 + ripple) / count + 0.3) - 0.3) * count
+    found = rigid_body_ripple(smooth, measured, GEOMETRY)
+    inner = slice(5000, -5000)      # away from the filter's edges
+    assert np.std(found[inner] - ripple[inner]) < 0.1 * np.std(ripple)
+    # what the encoders put in the wheel's DTE block at these edge offsets, per family
+    truth = _quantized_signature(bench, slice(None), GEOMETRY, CPR, (0.3, 0.6))
+    exact = model_signature(bench, GEOMETRY)
+    orders = exact.orders['wheel']
+    actual = _family_mean(np.abs(truth.spectra['dte', 'wheel'] - exact.spectra['dte', 'wheel']) ** 2, orders, Z2)
+    alone = quantization_floor(smooth, GEOMETRY, CPR)['dte', 'wheel']
+    given = quantization_floor(smooth, GEOMETRY, CPR, measured_pinion_angle_rad=measured)['dte', 'wheel']
+    families = np.array([order_family(o, Z2) for o in orders])
+    worst = families[np.argmax(actual / alone)]
+    ratio_alone = float(np.max(actual / alone))
+    ratio_given = float(np.max(actual / given))
+    assert ratio_alone > 3.0, (worst, ratio_alone)
+    assert ratio_given < 2.0, ratio_given

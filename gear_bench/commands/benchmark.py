@@ -7,6 +7,9 @@ output. Measured:
   median and best of repeats, and simulated s / process CPU s; the kernel runs on
   one core), also with every catalogue effect on; the load average is printed
   because the machine is shared;
+* what each catalogue effect costs alone on top of the paper's effects, in ns per
+  output sample (best of repeats, the paper model's best subtracted), so a user
+  sees where the all-effects time goes;
 * the RK4 error against a tight solve_ivp solution (DOP853, rtol 1e-10) on a
   ``--match-s`` window, and the fastest solve_ivp run (RK45/DOP853, plain-Python
   or compiled RHS, rtol swept) whose error is no larger: the accuracy at which
@@ -24,6 +27,11 @@ import time
 import numpy as np
 
 RTOL_SWEEP = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+#: The catalogue effects switched on for the all-effects case, with the parameters that are not
+#: their defaults: ``(name, parameters)``.
+CATALOGUE_EFFECTS = (('pinion_runout', {}), ('wheel_runout', {}), ('tooth_defect', {}), ('sliding_friction', {}),
+                     ('profile_error', {'amplitudes_m': [1e-6, 5e-7, 2e-7], 'phases_rad': [0.0, 0.5, 1.0]}),
+                     ('input_shaft_compliance', {}))
 
 
 def _timed(fn, repeats):
@@ -70,10 +78,9 @@ def measure(model_path=None, seconds=1.0, repeats=5, match_s=0.1, rpm=600.0, tor
     from gear_model.physics.model import GearPairModel
     path = model_path or default_model_path()
     model = GearPairModel.from_yaml(path)
-    full = (model.with_effect('pinion_runout').with_effect('wheel_runout')
-            .with_effect('tooth_defect').with_effect('sliding_friction')
-            .with_effect('profile_error', amplitudes_m=[1e-6, 5e-7, 2e-7], phases_rad=[0.0, 0.5, 1.0])
-            .with_effect('input_shaft_compliance'))
+    full = model
+    for name, parameters in CATALOGUE_EFFECTS:
+        full = full.with_effect(name, **parameters)
     out = {'model_file': path, 'effects': list(model.effect_names), 'sample_rate_hz': fs,
            'pinion_speed_rpm': rpm, 'input_torque_nm': torque,
            'load_average_1min_at_start': os.getloadavg()[0], 'cpu_count': os.cpu_count()}
@@ -89,6 +96,13 @@ def measure(model_path=None, seconds=1.0, repeats=5, match_s=0.1, rpm=600.0, tor
             'ns_per_output_sample': min(times) / (seconds * fs) * 1e9,
             'substeps': simulate(m, 0.001, rpm, torque, fs).substeps,
         }
+    paper_ns = out['rk4_paper']['ns_per_output_sample']
+    out['effect_cost_ns_per_sample'] = {}
+    for name, parameters in CATALOGUE_EFFECTS:
+        alone = model.with_effect(name, **parameters)
+        simulate(alone, 0.01, rpm, torque, fs)
+        times, _ = _timed(lambda: simulate(alone, seconds, rpm, torque, fs), repeats)
+        out['effect_cost_ns_per_sample'][name] = min(times) / (seconds * fs) * 1e9 - paper_ns
     # accuracy-matched comparison on the paper case
     _, truth, truth_nfev = _solve(model, match_s, rpm, torque, fs, 1e-10, 'DOP853', True,
                                   max_step=1.0 / fs)
@@ -140,6 +154,8 @@ def format_report(r):
                      'CPU time; {:.0f} ns/sample (best); {} RK4 step(s)/sample'.format(
                          name, v['real_time_factor_median'], v['real_time_factor_best'],
                          v['real_time_factor_cpu'], v['ns_per_output_sample'], v['substeps']))
+    lines.append('each effect alone on top of the paper effects, added ns/sample (best): ' + ', '.join(
+        '{} {:+.0f}'.format(name, ns) for name, ns in r['effect_cost_ns_per_sample'].items()))
     lines.append('machine: {} cores, 1-min load average {:.2f} at start, {:.2f} at end (shared machine: '
                  'wall figures include waiting for a core)'.format(
                      r['cpu_count'], r['load_average_1min_at_start'], r['load_average_1min_at_end']))

@@ -79,6 +79,9 @@ class Replay:
         The smoothed encoder angle the pinion followed [rad].
     gear_ratio : float
         z2 / z1.
+    input_torque_resolved : bool
+        True with a compliant input shaft (its input torque predicts the meter at the shaft
+        orders); False with a rigid one (the low-passed drive torque: no prediction there).
     """
 
     time_s: np.ndarray
@@ -93,6 +96,7 @@ class Replay:
     output_torque_nm: np.ndarray
     reference_angle_rad: np.ndarray
     gear_ratio: float
+    input_torque_resolved: bool = True
 
     @property
     def angle_error_rms_rad(self):
@@ -150,7 +154,8 @@ def replay(model, measurement, segment, chain, refinement=1):
                                initial_pinion_angle_rad=float(theta_ref[0]), angle_lock=True)
     plant = stepper.advance(theta_ref.size, drive_ff, load, speed_ref)
     shaft_torque = plant[:, _COL['input_torque']]
-    if stepper.spec.motor_inertia_kg_m2 <= 0.0:
+    resolved = stepper.spec.motor_inertia_kg_m2 > 0.0
+    if not resolved:
         shaft_torque = an.lowpass_zero_phase(shaft_torque, fs, band)
     shaft_torque = shaft_torque[pre:]
     plant = plant[pre:]
@@ -160,7 +165,7 @@ def replay(model, measurement, segment, chain, refinement=1):
                  deflection_accel_m_s2=plant[:, _COL['deflection_accel']],
                  dte_accel_point_m_s2=plant[:, _COL['dte_accel_point']],
                  input_torque_nm=shaft_torque, output_torque_nm=plant[:, _COL['output_torque']],
-                 reference_angle_rad=theta_ref[pre:], gear_ratio=g.z2 / g.z1)
+                 reference_angle_rad=theta_ref[pre:], gear_ratio=g.z2 / g.z1, input_torque_resolved=resolved)
     return out
 
 

@@ -140,6 +140,9 @@ class Evaluation:
         Model loss torque per condition [N m].
     dof_blocks : dict
         Degrees of freedom of each part of ``chi2_blocks``.
+    input_torque_resolved : bool
+        The model predicts the input torque at the shaft orders (a compliant input shaft,
+        :attr:`gear_model.analysis.replay.Replay.input_torque_resolved`).
     """
 
     vector: np.ndarray
@@ -153,6 +156,7 @@ class Evaluation:
     residual: tuple
     loss_torque_nm: tuple
     dof_blocks: dict
+    input_torque_resolved: bool = True
 
     @property
     def ratio(self):
@@ -448,7 +452,9 @@ class Comparison:
                 sig = full_sig if part is seg else measured_signature(measurement, measurement.segment_slice(part), g)
                 scale = full_sig.n_revolutions('pinion') / sig.n_revolutions('pinion')
                 within = slice(0, np.searchsorted(rep.time_s, part.stop_s))
-                counting = quantization_floor(rep, g, measurement.counts_per_rev, within)
+                counting = quantization_floor(rep, g, measurement.counts_per_rev, within,
+                                              measured_pinion_angle_rad=measurement.pinion_angle_rad[
+                                                  measurement.segment_slice(seg)])
                 numerical = integration_floor(rep, refined, g, within)
                 variance = {b: np.maximum(noise.variance[b] * scale, counting[b]) + numerical[b]
                             for b in noise.variance}
@@ -492,7 +498,8 @@ class Comparison:
         if key not in self._cache:
             rep = self._replay(model, chain, self.spans[span][index])
             sig = model_signature(rep, self.geometry)
-            self._cache[key] = (sig, sig.dte_mean_m, rep.loss_torque_nm, rep.angle_error_rms_rad)
+            self._cache[key] = (sig, sig.dte_mean_m, rep.loss_torque_nm, rep.angle_error_rms_rad,
+                                rep.input_torque_resolved)
         return self._cache[key]
 
     def evaluate(self, model, chain=None, span='full'):
@@ -507,6 +514,7 @@ class Comparison:
         chain = chain or self.chain
         rows = [self._signature(model, chain, span, i) for i in range(len(self.spans[span]))]
         out = self.residuals[span].evaluate([r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows], chain)
+        out = replace(out, input_torque_resolved=all(r[4] for r in rows))
         return out, tuple({'signature': r[0], 'angle_error_rms_rad': r[3]} for r in rows)
 
     def clear_cache(self):
@@ -617,7 +625,15 @@ def family_chi2(evaluation, comparison, span='full'):
     Each family is summed four ways: each order judged by the sensor that sees
     it best (:func:`order_terms`, DTE or acceleration), the DTE alone, the
     acceleration alone and the input torque alone; the family's row is the one
-    with the largest z-score. The best-sensor sum is the
+    with the largest z-score. A model with a rigid input shaft predicts no
+    input torque at the shaft orders (the replay's low-passed drive torque):
+    what the meter shows there is the drive's reaction to the gears' motion,
+    which the DTE and the acceleration judge, and its torque alone judges the
+    mesh harmonics only, where an input-shaft resonance
+    (``input_shaft_compliance``) leaves its trace. Measured: after a 12 um
+    pinion runout was added to such a model at its fitted values, the input
+    torque's pinion order 1 (sidebands of the mesh harmonics, the drive's
+    speed loop answering the pinion's vibration) stayed at chi2 226 on 36. The best-sensor sum is the
     most sensitive to a motion both sensors see; the single sensors keep an
     effect that one sensor does not see (a transmission error to an
     accelerometer that responds to the mesh deflection, chain form
@@ -644,7 +660,8 @@ def family_chi2(evaluation, comparison, span='full'):
             row['dof'] += 2
     out = []
     for label, row in rows.items():
-        sensor = max(_SENSORS, key=lambda s: row[s])
+        judges = _SENSORS if evaluation.input_torque_resolved or label == 'mesh harmonics' else _MOTION_SENSORS
+        sensor = max(judges, key=lambda s: row[s])
         out.append(dict(family_row(label, row[sensor], row['dof']), sensor=sensor))
     n = len(comparison.residuals[span].targets)
     torque = sum(evaluation.chi2_blocks[i, 'torque', ''] for i in range(n))
@@ -654,6 +671,8 @@ def family_chi2(evaluation, comparison, span='full'):
 
 #: The ways a family is summed (family_chi2): best sensor per order, then each sensor alone.
 _SENSORS = ('best', 'dte', 'accel', 'torque')
+#: The sums that judge a family of a model with a rigid input shaft outside the mesh harmonics.
+_MOTION_SENSORS = ('best', 'dte', 'accel')
 
 
 def _z(chi2, dof):

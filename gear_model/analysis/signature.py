@@ -29,7 +29,7 @@ import numpy as np
 from gear_model.analysis import signals as an
 
 __all__ = ['DTE_MESH_HARMONICS', 'BLOCKS', 'Signature', 'measured_signature', 'model_signature',
-           'NoiseFloor', 'noise_floor', 'quantization_floor', 'integration_floor', 'aligned_wheel_revolutions',
+           'NoiseFloor', 'noise_floor', 'quantization_floor', 'rigid_body_ripple', 'integration_floor', 'aligned_wheel_revolutions',
            'shifted_tsa_mean']
 
 #: Mesh harmonics kept in the DTE and acceleration bands.
@@ -249,7 +249,8 @@ def _quantized_signature(replay, part, geometry, counts_per_rev, offsets):
     return _signature(tsas[0], tsas[1], tsas[2], geometry.z1, geometry.z2)
 
 
-def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws=8, seed=0):
+def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws=8, seed=0,
+                       measured_pinion_angle_rad=None):
     """Power of the encoders' counting error in a signature, per order (family mean, worst draw).
 
     The model is compared without quantization (its angles are exact), the
@@ -265,11 +266,28 @@ def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws
     gathers in families of sidebands), and the largest of the draws is the
     floor of that family (which family it fills depends on the offset).
 
+    Which counts the samples fall between depends on the shafts' whole
+    motion, and the replay's pinion follows the encoder angle smoothed far
+    below the shaft orders: it lacks the drive train's rigid-body ripple
+    (the speed loop's reaction to a shaft-order torque). Given
+    ``measured_pinion_angle_rad`` (the encoder angle over the replay's
+    samples), that ripple, the encoder angle minus the replayed one below
+    the mesh frequency (:func:`rigid_body_ripple`), is added to both shafts'
+    angles (the wheel's through the ratio, so the DTE is unchanged: a
+    transmission error the model lacks does not raise the floor) before they
+    are counted. Measured on a 12 um pinion runout at 600 rpm, the runout in
+    the model: without the ripple the floor of the wheel's family 16 was 8x
+    below what the encoders put there.
+
     Returns
     -------
     dict
         (signal, shaft) -> variance per order of the span ``part`` of the replay.
     """
+    if measured_pinion_angle_rad is not None:
+        ripple = rigid_body_ripple(replay, measured_pinion_angle_rad, geometry)
+        replay = replace(replay, pinion_angle_rad=replay.pinion_angle_rad + ripple,
+                         wheel_angle_rad=replay.wheel_angle_rad + ripple * (geometry.z1 / geometry.z2))
     exact = model_signature(replay, geometry, part)
     rng = np.random.default_rng(seed)
     floor = {block: np.zeros(exact.orders[block[1]].size) for block in BLOCKS}
@@ -281,6 +299,20 @@ def quantization_floor(replay, geometry, counts_per_rev, part=slice(None), draws
                                  exact.orders[block[1]], z)
             floor[block] = np.maximum(floor[block], power)
     return floor
+
+
+def rigid_body_ripple(replay, measured_pinion_angle_rad, geometry):
+    """The measured pinion angle minus the replayed one, low-passed at the mean mesh frequency [rad].
+
+    The drive train's rigid-body motion that the replay's smoothed reference
+    leaves out (:func:`quantization_floor`); above the mesh frequency the
+    difference is mostly the encoder's own counting error.
+    """
+    pinion_hz = abs(replay.pinion_angle_rad[-1] - replay.pinion_angle_rad[0]) / (
+        2.0 * math.pi * max(replay.time_s[-1] - replay.time_s[0], 1e-12))
+    mesh_hz = min(max(pinion_hz * geometry.z1, 1.0), 0.4 * replay.sample_rate_hz)
+    difference = np.asarray(measured_pinion_angle_rad, dtype=float) - replay.pinion_angle_rad
+    return an.lowpass_zero_phase(difference, replay.sample_rate_hz, mesh_hz)
 
 
 def integration_floor(replay, refined, geometry, part=slice(None)):
