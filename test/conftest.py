@@ -27,6 +27,15 @@ TIERS = {
 }
 
 
+@pytest.fixture(scope='module')
+def pair():
+    """The paper pair from config/gear_pair.yaml: ``(parameters, GearGeometry)``."""
+    from gear_model.physics.geometry import GearGeometry
+    from gear_model.physics.parameters import load_parameters
+    parameters = load_parameters()
+    return parameters, GearGeometry.from_parameters(parameters)
+
+
 def pytest_collection_modifyitems(config, items):
     """Mark each test with the tiers of its module (TIERS)."""
     for item in items:

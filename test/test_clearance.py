@@ -6,14 +6,7 @@ import pytest
 
 from gear_model.physics.clearance import (actual_backlash_m, dead_zone, thermal_backlash_change_m,
                                          thermal_backlash_increment_paper_m)
-from gear_model.physics.geometry import GearGeometry
-from gear_model.physics.parameters import ParameterError, load_parameters
-
-
-@pytest.fixture(scope='module')
-def pair():
-    p = load_parameters()
-    return p, GearGeometry.from_parameters(p)
+from gear_model.physics.parameters import ParameterError
 
 
 def test_warm_gears_at_fixed_centre_distance_lose_backlash(pair):

@@ -4,18 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from gear_model.physics.geometry import GearGeometry
 from gear_model.physics.mesh import build_mesh_stiffness
 from gear_model.physics.contact_extension import (contact_extensions_m, koffi_delta_s_fraction,
                                                 max_input_torque_nm,
                                                 premature_contact_wheel_angle_rad, ramp_profile)
-from gear_model.physics.parameters import ParameterError, load_parameters
-
-
-@pytest.fixture(scope='module')
-def pair():
-    p = load_parameters()
-    return p, GearGeometry.from_parameters(p)
+from gear_model.physics.parameters import ParameterError
 
 
 def test_eq5_in_imperial_units_by_hand(pair):

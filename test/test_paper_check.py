@@ -2,6 +2,7 @@
 import argparse
 import io
 import json
+import os
 from contextlib import redirect_stdout
 
 import numpy as np
@@ -111,3 +112,28 @@ def test_benchmark_reports_rk4_and_matched_solve_ivp_side_by_side():
     with redirect_stdout(buf):
         assert benchmark.run(args) == 0
     assert 'speedup_vs_solve_ivp' in json.loads(buf.getvalue())['matched']
+    # each catalogue effect's cost alone, by name
+    assert set(out['effect_cost_ns_per_sample']) == {name for name, _ in benchmark.CATALOGUE_EFFECTS}
+    assert 'added ns/sample' in text
+
+
+def test_benchmark_against_another_build_times_both_in_child_processes_and_names_a_bad_ref(tmp_path, capsys):
+    """A source tree given as REF (here this one: the ratio is one build against itself) is timed in its own
+    child process, alternating with this build; a REF that is neither a tree nor a git ref is refused."""
+    tree = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(benchmark.__file__))))
+    if not os.path.isdir(os.path.join(tree, 'config')):
+        pytest.skip('gear_bench imported from an installed copy, not from a source tree: %s' % tree)
+    out = benchmark.compare_builds(tree, seconds=0.02, repeats=1, rounds=2)
+    assert [len(rows) for rows in out['runs'].values()] == [2, 2]
+    for rows in out['runs'].values():
+        assert all(r['paper_ns_per_sample'] > 0 and r['all_effects_ns_per_sample'] > r['paper_ns_per_sample'] * 0.5
+                   for r in rows)
+    assert os.path.realpath(out['runs'][tree][0]['gear_model']) == os.path.realpath(os.path.join(tree, 'gear_model'))
+    assert set(out['speed_ratio_this_over_reference']) == {'paper', 'all_effects'}
+    assert 'speed ratio' in benchmark.format_comparison(out)
+    parser = argparse.ArgumentParser()
+    benchmark.add_arguments(parser)
+    args = parser.parse_args(['--against', str(tmp_path / 'no-such-build'), '--seconds', '0.01'])
+    assert benchmark.run(args) == 2
+    err = capsys.readouterr().err
+    assert '--against' in err and 'no-such-build' in err and 'fix:' in err

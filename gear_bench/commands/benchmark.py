@@ -1,4 +1,4 @@
-"""`gear-bench benchmark [--json]`: RK4 kernel real-time factor vs solve_ivp, same case, same run.
+"""`gear-bench benchmark plant [--json] [--against REF]`: RK4 kernel real-time factor vs solve_ivp, same case, same run.
 
 Case: config/models/paper.yaml (every paper effect on) at 600 rpm, 10 N m, 50 kHz
 output. Measured:
@@ -14,6 +14,13 @@ output. Measured:
   ``--match-s`` window, and the fastest solve_ivp run (RK45/DOP853, plain-Python
   or compiled RHS, rtol swept) whose error is no larger: the accuracy at which
   they were matched, and the speed ratio.
+
+``--against REF`` compares builds instead: this one and REF (a git ref of the
+repository in the working directory, or a source tree holding ``gear_model/``
+and ``config/``), each timed in its own child process
+(:mod:`gear_bench.commands.kernel_timing`), alternating ``--rounds`` times (the
+order flipped every round, so a change of the machine's load hits both), best of
+each; it prints the ratio and calls out a drop of more than ``DROP_LIMIT``.
 """
 from __future__ import annotations
 
@@ -21,7 +28,9 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -32,6 +41,9 @@ RTOL_SWEEP = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 CATALOGUE_EFFECTS = (('pinion_runout', {}), ('wheel_runout', {}), ('tooth_defect', {}), ('sliding_friction', {}),
                      ('profile_error', {'amplitudes_m': [1e-6, 5e-7, 2e-7], 'phases_rad': [0.0, 0.5, 1.0]}),
                      ('input_shaft_compliance', {}))
+#: A build slower than the reference by more than this fraction is called out (--against).
+DROP_LIMIT = 0.05
+_KERNEL_CASES = (('paper', 'paper effects'), ('all_effects', 'every catalogue effect'))
 
 
 def _timed(fn, repeats):
@@ -176,6 +188,71 @@ def format_report(r):
     return '\n'.join(lines)
 
 
+def _source_tree(ref, workdir):
+    """The source tree of ``ref``: a directory holding gear_model/, or a git ref exported to ``workdir``."""
+    if os.path.isdir(os.path.join(ref, 'gear_model')):
+        return os.path.abspath(ref)
+    try:
+        top = subprocess.run(['git', 'rev-parse', '--show-toplevel'], capture_output=True, text=True, check=True)
+        commit = subprocess.run(['git', 'rev-parse', '--verify', ref + '^{commit}'], capture_output=True, text=True,
+                                check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise ValueError('--against %r: neither a directory holding gear_model/ nor a git ref of the repository '
+                         'in the working directory (%s); fix: run from the gear_bench checkout or give a source '
+                         'tree' % (ref, getattr(exc, 'stderr', '') or exc)) from None
+    tree = os.path.join(workdir, commit[:12])
+    os.makedirs(tree)
+    archive = subprocess.run(['git', '-C', top.stdout.strip(), 'archive', '--format=tar', commit],
+                             capture_output=True, check=True).stdout
+    subprocess.run(['tar', '-x', '-C', tree], input=archive, check=True)
+    return tree
+
+
+def _time_build(root, seconds, repeats):
+    """One child-process timing of the build whose gear_model/ lies in ``root``."""
+    child = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'kernel_timing.py')
+    done = subprocess.run([sys.executable, child, root, str(seconds), str(repeats)], capture_output=True, text=True,
+                          input=json.dumps(CATALOGUE_EFFECTS), timeout=1800)
+    if done.returncode != 0:
+        raise RuntimeError('timing the build in %s failed: %s' % (root, done.stderr.strip()[-2000:]))
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def compare_builds(ref, seconds=1.0, repeats=5, rounds=3):
+    """This build against ``ref``, alternating child processes: JSON-ready dict."""
+    import gear_model
+    here = os.path.dirname(os.path.dirname(os.path.abspath(gear_model.__file__)))
+    with tempfile.TemporaryDirectory(prefix='gear_bench_against_') as workdir:
+        trees = {'this build': here, ref: _source_tree(ref, workdir)}
+        runs = {name: [] for name in trees}
+        for k in range(int(rounds)):
+            for name in (list(trees) if k % 2 == 0 else list(trees)[::-1]):
+                runs[name].append(_time_build(trees[name], seconds, repeats))
+    best = {name: {case: min(r[case + '_ns_per_sample'] for r in rows) for case, _ in _KERNEL_CASES}
+            for name, rows in runs.items()}
+    ratio = {case: best[ref][case] / best['this build'][case] for case, _ in _KERNEL_CASES}
+    return {'reference': ref, 'rounds': int(rounds), 'seconds': seconds, 'repeats': repeats, 'runs': runs,
+            'best_ns_per_sample': best, 'speed_ratio_this_over_reference': ratio,
+            'slower_than_reference': [case for case in ratio if ratio[case] < 1.0 - DROP_LIMIT],
+            'load_average_1min_at_end': os.getloadavg()[0], 'cpu_count': os.cpu_count()}
+
+
+def format_comparison(r):
+    """Text of :func:`compare_builds`'s result."""
+    lines = ['benchmark: this build against %s, %d rounds alternating (child processes), best of %d x %g s '
+             'simulated each, 600 rpm, 10 N m, 50 kHz' % (r['reference'], r['rounds'], r['repeats'], r['seconds'])]
+    for case, name in _KERNEL_CASES:
+        this, other = r['best_ns_per_sample']['this build'][case], r['best_ns_per_sample'][r['reference']][case]
+        lines.append('  {:<24} this build {:6.0f} ns/sample ({:4.0f}x real time), {} {:6.0f} ns/sample ({:4.0f}x): '
+                     'speed ratio {:.2f}{}'.format(name, this, 2e4 / this, r['reference'], other, 2e4 / other,
+                                                   other / this, '  <-- SLOWER by more than %.0f %%' % (
+                                                       100 * DROP_LIMIT) if case in r['slower_than_reference']
+                                                   else ''))
+    lines.append('machine: {} cores, 1-min load average {:.2f} at the end'.format(r['cpu_count'],
+                                                                                r['load_average_1min_at_end']))
+    return '\n'.join(lines)
+
+
 def add_arguments(parser):
     """CLI options."""
     parser.add_argument('--json', action='store_true', help='print the figures as JSON')
@@ -184,14 +261,27 @@ def add_arguments(parser):
     parser.add_argument('--repeats', type=int, default=5, help='repeats (median reported)')
     parser.add_argument('--match-s', type=float, default=0.1,
                         help='window of the accuracy-matched solve_ivp comparison [s]')
+    parser.add_argument('--against', metavar='REF', default=None,
+                        help='compare the kernel with another build: a git ref of the repository in the working '
+                             'directory or a source tree holding gear_model/ and config/')
+    parser.add_argument('--rounds', type=int, default=3, help='--against: alternating rounds per build')
 
 
 def run(args):
     """Measure and print."""
-    result = measure(args.model, args.seconds, args.repeats, args.match_s)
+    if args.against:
+        try:
+            result = compare_builds(args.against, args.seconds, args.repeats, args.rounds)
+        except (ValueError, RuntimeError, subprocess.CalledProcessError) as exc:
+            print('gear-bench benchmark: error: %s' % exc, file=sys.stderr)
+            return 2
+        report = format_comparison
+    else:
+        result = measure(args.model, args.seconds, args.repeats, args.match_s)
+        report = format_report
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write('\n')
     else:
-        print(format_report(result))
+        print(report(result))
     return 0
