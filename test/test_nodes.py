@@ -386,7 +386,7 @@ def test_bench_plant_keeps_its_stiffness_when_the_model_refuses_an_operating_poi
     raise and stop gear_pair)."""
     plant = BenchPlant(GearPairModel.from_yaml(PAPER_MODEL), FS, 5.0, 600.0, False, 0.01, 0.05)
     plant.restart(5.0, 600.0)
-    for _ in range(3):
+    for _ in range(6):      # the window closes after the first block; its rebuild is due REBUILD_DELAY_S later
         data = plant.advance(500, 50.0, 50.0 * 37 / 21, speed_reference_rad_s=20 * math.pi)
     assert plant.rebuild_failures >= 1 and 'contact ratio' in plant.last_rebuild_error
     assert plant.stepper.input_torque_nm == pytest.approx(5.0) and np.all(np.isfinite(data))

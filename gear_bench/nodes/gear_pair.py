@@ -489,7 +489,14 @@ class GearPairNode(BenchNode):
                                                   level, message, values))
 
 
+#: The interpreter's thread switch interval in this process [s] (Python's default is 0.005): the plant's
+#: stiffness rebuilds run in a thread (gear_model.bench.bench_plant.REBUILD_DELAY_S), and a block
+#: whose wall-clock time has come gets the interpreter back from it within this.
+SWITCH_INTERVAL_S = 0.0005
+
+
 def main(args=None):
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     return run_node(GearPairNode, args)
 
 

@@ -5,6 +5,8 @@ an offline replay of a run's drive/brake commands reproduces ``truth/plant``
 bit for bit, and :mod:`gear_bench.bags.synthesis` produces the bench's numbers
 without ROS.
 """
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from gear_model.bench.actuators import RPM_TO_RAD_S
@@ -12,7 +14,7 @@ from gear_model.physics.dynamics import (CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_
                                          static_rolling_state)
 from gear_model.physics.parameters import ParameterError
 
-__all__ = ['BenchPlant', 'MIN_OPERATING_TORQUE_NM', 'MIN_OPERATING_SPEED_RPM', 'BEARING_DRAG_NM']
+__all__ = ['BenchPlant', 'MIN_OPERATING_TORQUE_NM', 'MIN_OPERATING_SPEED_RPM', 'BEARING_DRAG_NM', 'REBUILD_DELAY_S']
 
 #: Smallest torque / speed the stiffness is built for (the model needs > 0).
 MIN_OPERATING_TORQUE_NM = 0.1
@@ -24,6 +26,13 @@ MIN_OPERATING_SPEED_RPM = 1.0
 #: make 0.05 N m; windage (~rho w^2 r^5, 1e-5 N m at 800 rpm) is negligible. It acts with the brake's
 #: torque on the wheel (-T tanh(w2 / 0.5 rad/s), so it never drives), so the output torque meter reads it.
 BEARING_DRAG_NM = 0.05
+#: Bench time between the end of the window that asks for a new stiffness and the sample it is used
+#: from [s]. The stiffness is built meanwhile in a thread (the potential-energy integrals take 10-20 ms,
+#: one or two 10 ms blocks: built in line they made a real-time plant lag its first 1.5 s, while the
+#: start-up ramp rebuilt it every window); the plant waits for it there, so the result does not
+#: depend on how fast the machine is (lockstep, real time and an offline replay use it at the same
+#: sample).
+REBUILD_DELAY_S = 0.02
 
 
 class BenchPlant:
@@ -79,9 +88,15 @@ class BenchPlant:
         self.rebuilds = 0
         self.rebuild_failures = 0    # operating points the model could not build (stiffness kept)
         self.last_rebuild_error = ''
+        self._model = model
+        self._samples = 0            # samples integrated so far
+        self._delay_samples = int(round(REBUILD_DELAY_S * sample_rate_hz))
+        self._pending = None         # (future of the spec, first sample it applies to)
+        self._builder = None         # one thread, started at the first rebuild
 
     def restart(self, input_torque_nm, pinion_speed_rpm):
         """Steady rolling at a new operating point (a predictor joining a running bench)."""
+        self._pending = None
         st = self.stepper
         st.set_operating_point(max(abs(input_torque_nm), MIN_OPERATING_TORQUE_NM),
                                max(abs(pinion_speed_rpm), MIN_OPERATING_SPEED_RPM))
@@ -90,12 +105,19 @@ class BenchPlant:
         st.set_state(dict(zip(STATE_KEYS, state), speed_loop_on=False, time_s=0.0))
 
     def advance(self, n_samples, drive_torque_nm, load_torque_nm, speed_reference_rad_s=None):
-        """``PlantStepper.advance`` (load clipped at 0, the drag added), then the operating-point update."""
+        """``PlantStepper.advance`` (load clipped at 0, the drag added), then the operating-point update.
+
+        A stiffness asked for by an update is used from the first call that starts
+        ``REBUILD_DELAY_S`` or more after it (built in a thread meanwhile).
+        """
+        if self._pending is not None and self._samples >= self._pending[1]:
+            self._apply_pending()
         data = self.stepper.advance(n_samples, drive_torque_nm, max(load_torque_nm, 0.0) + self.drag_torque_nm,
                                     speed_reference_rad_s=speed_reference_rad_s)
         self._torque_sum += float(np.sum(data[:, CHANNELS.index('input_torque[N*m]')]))
         self._speed_sum += float(np.sum(data[:, CHANNELS.index('pinion_speed[rad/s]')]))
         self._count += len(data)
+        self._samples += len(data)
         if self._count >= self.window_samples:
             self._update_operating_point()
         return data
@@ -106,13 +128,22 @@ class BenchPlant:
         self._torque_sum = self._speed_sum = 0.0
         self._count = 0
         st = self.stepper
-        if (abs(torque - st.input_torque_nm) > self.tolerance * st.input_torque_nm
-                or abs(rpm - st.pinion_speed_rpm) > self.tolerance * st.pinion_speed_rpm):
-            try:
-                st.set_operating_point(torque, rpm)
-            except ParameterError as exc:    # e.g. a run-away plant: no valid stiffness there
-                self.rebuild_failures += 1
-                self.last_rebuild_error = str(exc)
-                return
-            self.rebuilds += 1
+        if self._pending is None and (abs(torque - st.input_torque_nm) > self.tolerance * st.input_torque_nm
+                                      or abs(rpm - st.pinion_speed_rpm) > self.tolerance * st.pinion_speed_rpm):
+            if self._builder is None:
+                self._builder = ThreadPoolExecutor(max_workers=1, thread_name_prefix='stiffness')
+            self._pending = (self._builder.submit(self._model.build_spec, torque, rpm),
+                             self._samples + self._delay_samples)
+
+    def _apply_pending(self):
+        future, _ = self._pending
+        self._pending = None
+        try:
+            spec = future.result()
+        except ParameterError as exc:    # e.g. a run-away plant: no valid stiffness there
+            self.rebuild_failures += 1
+            self.last_rebuild_error = str(exc)
+            return
+        self.stepper.apply_spec(spec)
+        self.rebuilds += 1
 

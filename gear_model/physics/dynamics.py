@@ -619,7 +619,11 @@ class PlantStepper:
 
     def set_operating_point(self, input_torque_nm, pinion_speed_rpm):
         """Rebuild the stiffness (temperature, off-line meshing) for a new load/speed; state kept."""
-        self.spec = self.model.build_spec(input_torque_nm, pinion_speed_rpm)
+        self.apply_spec(self.model.build_spec(input_torque_nm, pinion_speed_rpm))
+
+    def apply_spec(self, spec):
+        """Integrate on with ``spec`` (``model.build_spec`` of an operating point, built ahead); state kept."""
+        self.spec = spec
         self.input_torque_nm = self.spec.input_torque_nm
         self.pinion_speed_rpm = self.spec.pinion_speed_rpm
         self._P, self._kp, self._ftab, self._te = pack_spec(self.spec, self.speed_loop_bandwidth_hz,
