@@ -88,7 +88,6 @@ class BenchPlant:
         self.rebuilds = 0
         self.rebuild_failures = 0    # operating points the model could not build (stiffness kept)
         self.last_rebuild_error = ''
-        self._model = model
         self._samples = 0            # samples integrated so far
         self._delay_samples = int(round(REBUILD_DELAY_S * sample_rate_hz))
         self._pending = None         # (future of the spec, first sample it applies to)
@@ -132,7 +131,7 @@ class BenchPlant:
                                       or abs(rpm - st.pinion_speed_rpm) > self.tolerance * st.pinion_speed_rpm):
             if self._builder is None:
                 self._builder = ThreadPoolExecutor(max_workers=1, thread_name_prefix='stiffness')
-            self._pending = (self._builder.submit(self._model.build_spec, torque, rpm),
+            self._pending = (self._builder.submit(st.model.build_spec, torque, rpm),
                              self._samples + self._delay_samples)
 
     def _apply_pending(self):

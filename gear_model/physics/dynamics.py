@@ -357,9 +357,9 @@ def _kernels(tooth_window):
     return _deriv, _advance
 
 
-#: The kernels by ``tooth_window`` (:func:`_kernels`); the general one serves the reference RHS.
+#: The kernels by ``tooth_window`` (:func:`_kernels`); the general right-hand side serves the reference RHS.
 _KERNELS = {window: _kernels(window) for window in (False, True)}
-_deriv, _advance = _KERNELS[True]
+_deriv = _KERNELS[True][0]
 
 
 
