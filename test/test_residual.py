@@ -125,6 +125,34 @@ def test_the_input_torque_alone_judges_a_shaft_order_only_where_the_model_predic
         assert rows[key]['above_floor'] and rows[key]['sensor'] == 'torque', (key, rows[key])
 
 
+#: A bench of the design with other shafts, inertias and backlash (config/scenarios/other_bench.yaml).
+OTHER_BENCH = {'gear_pair.pinion.shaft_radius_m': 0.010, 'gear_pair.wheel.shaft_radius_m': 0.010,
+               'gear_pair.pinion.moment_of_inertia_kg_m2': 2.43e-4,
+               'gear_pair.wheel.moment_of_inertia_kg_m2': 4.20e-4, 'gear_pair.design_backlash_m': 5.0e-5}
+
+
+def test_the_counting_floor_of_a_candidate_is_counted_on_its_own_motion(tmp_path):
+    """A runout moves the shafts past other count edges: the encoders' counting error of that motion
+    lands at a wheel family the runout does not touch. Judged against the base model's counting floor,
+    the model with the true runout leaves that family above the floor (a false lead: "another effect");
+    counted on its own motion (Comparison.counted_on), it is at the floor, and the base model's runout
+    order stays far above it (the floor does not hide the effect)."""
+    bench = MODEL.with_overrides(OTHER_BENCH)
+    plant = bench.with_effect('pinion_runout', eccentricity_m=1.2e-5, phase_rad=0.7)
+    synthesize_bag(tmp_path / 'bag', plant, [(600.0, 5.0, 5.0), (600.0, 10.0, 4.0)], seed=4)
+    measurement = load_measurement(tmp_path / 'bag')
+    chain = MeasurementChain.from_mapping(measurement.sensor_parameters)
+    base = Comparison(measurement, bench, chain, CALIBRATION_TOLERANCE, accel_gain_sd=0.0)
+    counted = base.counted_on(plant, chain)
+
+    def above(c, model):
+        return {f['family']: f['z_score'] for f in family_chi2(c.evaluate(model, chain)[0], c) if f['above_floor']}
+
+    assert 'wheel order 16' in above(base, plant), above(base, plant)
+    assert above(counted, plant) == {}
+    assert above(counted, bench)['pinion order 1'] > 1e4
+
+
 def test_a_condition_whose_accelerometer_clipped_is_compared_without_its_acceleration(tmp_path):
     # the DAQ's range at +-0.5 g: the plant's mesh acceleration clips on its peaks
     bag = tmp_path / 'clipped'

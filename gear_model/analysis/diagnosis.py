@@ -726,7 +726,7 @@ class _Judge:
             'signature_above_floor': any(f['above_floor'] for f in null.families if f['family'] in labels),
             'nuisance_shift_sd': shifts,
             'raised': _raised(self.before, after, self.floors),
-            'remainder': _remainder(families, null.families, labels),
+            'remainder': self._remainder(model, chain, families, labels),
             'forms': {p.name: _form_value(p, fit.values[p.name]) for p in hypothesis.free + problem.forms
                       if p.kind == 'form'},
         }
@@ -742,6 +742,17 @@ class _Judge:
             explained_fraction=_explained(null.evaluation.chi2, after_eval.chi2, null.evaluation.dof),
             delta_bic=delta_bic, n_parameters=k, evidence='', eligible=_eligible(delta_bic, judged),
             n_replays=n_sweep + n_fit, model=fitted, judged=judged)
+
+    def _remainder(self, model, chain, families, labels):
+        """The candidate's remainder (:func:`_remainder`); the families it leaves untouched are judged with
+        the counting floor on its own motion (:meth:`Comparison.counted_on`), which its effect changes."""
+        remainder = _remainder(families, self.null.families, labels)
+        if all(f['own'] for f in remainder):
+            return remainder
+        comparison = self.problem.comparison.counted_on(model, chain)
+        counted = {f['family']: f for f in family_chi2(comparison.evaluate(model, chain)[0], comparison)}
+        return [f for f in remainder if f['own']] + [dict(counted[f['family']], own=False) for f in remainder
+                                                      if not f['own'] and counted[f['family']]['above_floor']]
 
     def swept(self, hypothesis, values, cost, n_sweep):
         problem = self.problem

@@ -428,6 +428,7 @@ class Comparison:
         self.n_replays = 0
         self._cache = {}
         self.spans = {'full': [], 'window': []}
+        self._floors = {'full': [], 'window': []}
         targets = {'full': [], 'window': []}
         segments, self.warnings = measurement.steady_segments(g)
         if not segments:
@@ -452,21 +453,55 @@ class Comparison:
                 sig = full_sig if part is seg else measured_signature(measurement, measurement.segment_slice(part), g)
                 scale = full_sig.n_revolutions('pinion') / sig.n_revolutions('pinion')
                 within = slice(0, np.searchsorted(rep.time_s, part.stop_s))
-                counting = quantization_floor(rep, g, measurement.counts_per_rev, within,
-                                              measured_pinion_angle_rad=measurement.pinion_angle_rad[
-                                                  measurement.segment_slice(seg)])
-                numerical = integration_floor(rep, refined, g, within)
-                variance = {b: np.maximum(noise.variance[b] * scale, counting[b]) + numerical[b]
-                            for b in noise.variance}
+                floors = ({b: noise.variance[b] * scale for b in noise.variance},
+                          integration_floor(rep, refined, g, within))
                 sl = measurement.segment_slice(part)
                 t_in, t_out = float(np.mean(measurement.input_torque_nm[sl])), float(np.mean(measurement.output_torque_nm[sl]))
                 sd = loss_torque_sd_nm(chain, self.torque_covariance, t_in, t_out, g.z1, g.z2)
-                targets[span].append(ConditionTarget(part, sig, variance, t_in, t_out, sd, saturation))
+                targets[span].append(ConditionTarget(part, sig, self._variance(rep, seg, within, *floors), t_in,
+                                                     t_out, sd, saturation))
                 self.spans[span].append(part)
+                self._floors[span].append((seg, within, floors))
         self.noise_method = noise.method
         self._all_targets = targets
         self.residuals = self._residuals(tolerance, accel_gain_sd, discrepancy)
         self.targets = {span: self.residuals[span].targets for span in self.residuals}
+
+    def _variance(self, rep, segment, within, noise, numerical):
+        """Variance per order of a span: the larger of the measured noise and the encoders' counting error on
+        the motion of ``rep`` (a replay over ``segment``), plus the model's discretisation error."""
+        m = self.measurement
+        counting = quantization_floor(rep, self.geometry, m.counts_per_rev, within,
+                                      measured_pinion_angle_rad=m.pinion_angle_rad[m.segment_slice(segment)])
+        return {b: np.maximum(noise[b], counting[b]) + numerical[b] for b in noise}
+
+    def counted_on(self, model, chain=None):
+        """The same comparison with the encoders' counting error counted on ``model``'s motion.
+
+        The counting floor is made on the base model's replay; a model that adds
+        a transmission error (a runout) moves the shafts past other count edges,
+        and the counting error of that motion lands at orders the effect does
+        not touch. A candidate's *other* remainder (families it leaves that
+        belong to another effect) is judged against this floor: measured on a
+        12 um pinion runout at 600 rpm, wheel order 16 stayed at z 22.7 above
+        the base model's floor after the runout was fitted, and is the counting
+        error of the runout's motion.
+        """
+        chain = chain or self.chain
+        other = copy.copy(self)
+        other._all_targets = {}
+        replays = {}
+        for span, rows in self._floors.items():
+            other._all_targets[span] = []
+            for target, (seg, within, floors) in zip(self._all_targets[span], rows):
+                if seg not in replays:
+                    replays[seg] = self._replay(model, chain, seg)
+                other._all_targets[span].append(replace(target, noise=self._variance(replays[seg], seg, within,
+                                                                                     *floors)))
+        full = self.residuals['full']
+        other.residuals = other._residuals(full.tolerance, full.accel_gain_sd, full.discrepancy)
+        other.targets = {span: other.residuals[span].targets for span in other.residuals}
+        return other
 
     def _residuals(self, tolerance, accel_gain_sd, discrepancy):
         out = {}
