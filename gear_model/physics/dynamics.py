@@ -100,266 +100,276 @@ DEFAULT_SPEED_LOOP_BANDWIDTH_HZ = 20.0
  _TE_GROUP, _TE_NCOL) = range(12)
 
 
-def _kernels(tooth_window):
-    """The compiled right-hand side and RK4 loop, ``(_deriv, _advance)``, for models with or without
-    a tooth factor acting over a window of the engagement (``tooth_window``, a compile-time constant).
+@njit(cache=True, inline='always')
+def _stiffness(th1, w1, w2, P, kp, ftab, tooth_window):
+    """Total mesh stiffness and friction moment sums at pinion angle th1 (``tooth_window``: the tooth
+    factor acts over a window of the engagement, ramped at its inner edges)."""
+    pitch = P[_PITCH]
+    u = (th1 - P[_START]) * P[_INV_PITCH]
+    jf = math.floor(u)
+    ktot = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    nk = int(P[_NK])
+    for back in range(2):
+        jj = jf - back
+        phi = th1 - P[_START] - jj * pitch
+        if phi >= P[_ENGAGE]:
+            continue
+        x = phi * P[_INV_STEP]
+        i = int(x)
+        if i > nk - 2:
+            i = nk - 2
+        fr = x - i
+        k = kp[i] + fr * (kp[i + 1] - kp[i])
+        if P[_TOOTH] > 0.0:
+            r = jj - P[_NPAIR] * math.floor(jj * P[_INV_NPAIR])
+            ir = int(r)
+            if ir >= ftab.shape[0]:
+                ir -= ftab.shape[0]
+            elif ir < 0:
+                ir += ftab.shape[0]
+            f = ftab[ir]
+            if tooth_window:
+                # the factor acts over a window of the engagement, ramped at its inner edges
+                w = 1.0
+                if P[_WIN_LO] > 0.0:
+                    w = min(max((phi - P[_WIN_LO]) / P[_WIN_RAMP] + 0.5, 0.0), 1.0)
+                if P[_WIN_HI] < P[_ENGAGE]:
+                    w *= min(max((P[_WIN_HI] - phi) / P[_WIN_RAMP] + 0.5, 0.0), 1.0)
+                f = 1.0 - (1.0 - f) * w
+            k *= f
+        ktot += k
+        if P[_MU] > 0.0:
+            l1 = P[_L0] + P[_RB1] * phi
+            l2 = P[_LOA] - l1
+            # Coulomb's sgn(v_s), regularised over FRICTION_REGULARISATION_M_S (a step within one
+            # RK4 step would leave a sampling-grid artefact at non-mesh orders)
+            sg = math.tanh((w1 * l1 - w2 * l2) * P[_INV_VREG])
+            a1 += sg * k * l1
+            a2 += sg * k * l2
+    return ktot, a1, a2
 
-    Two builds, not a branch: the window's few lines inside the right-hand side, never taken by a
-    model without it, made numba/LLVM compile the whole RK4 step 40 % slower (measured: 100 against
-    140 ns per sample of the paper model).
+
+@njit(cache=True, inline='always')
+def _te(th1, th2, w1, w2, te):
+    """Transmission error on both flanks, their time derivatives and the runout part.
+
+    Rows of ``te`` are grouped by base angle (pack_spec): one sin/cos per group,
+    harmonics k by rotation, sin(k x + phi) = s_k cos(phi) + c_k sin(phi).
+    Returns (e_d, e_d', shift, e_b, e_b').
     """
-    @njit(cache=True, inline='always')
-    def _stiffness(th1, w1, w2, P, kp, ftab):
-        """Total mesh stiffness and friction moment sums at pinion angle th1."""
-        pitch = P[_PITCH]
-        u = (th1 - P[_START]) * P[_INV_PITCH]
-        jf = math.floor(u)
-        ktot = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        nk = int(P[_NK])
-        for back in range(2):
-            jj = jf - back
-            phi = th1 - P[_START] - jj * pitch
-            if phi >= P[_ENGAGE]:
-                continue
-            x = phi * P[_INV_STEP]
-            i = int(x)
-            if i > nk - 2:
-                i = nk - 2
-            fr = x - i
-            k = kp[i] + fr * (kp[i + 1] - kp[i])
-            if P[_TOOTH] > 0.0:
-                r = jj - P[_NPAIR] * math.floor(jj * P[_INV_NPAIR])
-                ir = int(r)
-                if ir >= ftab.shape[0]:
-                    ir -= ftab.shape[0]
-                elif ir < 0:
-                    ir += ftab.shape[0]
-                f = ftab[ir]
-                if tooth_window and (P[_WIN_LO] > 0.0 or P[_WIN_HI] < P[_ENGAGE]):
-                    # the factor acts over a window of the engagement, ramped at its inner edges
-                    w = 1.0
-                    if P[_WIN_LO] > 0.0:
-                        w = min(max((phi - P[_WIN_LO]) / P[_WIN_RAMP] + 0.5, 0.0), 1.0)
-                    if P[_WIN_HI] < P[_ENGAGE]:
-                        w *= min(max((P[_WIN_HI] - phi) / P[_WIN_RAMP] + 0.5, 0.0), 1.0)
-                    f = 1.0 - (1.0 - f) * w
-                k *= f
-            ktot += k
-            if P[_MU] > 0.0:
-                l1 = P[_L0] + P[_RB1] * phi
-                l2 = P[_LOA] - l1
-                # Coulomb's sgn(v_s), regularised over FRICTION_REGULARISATION_M_S (a step within one
-                # RK4 step would leave a sampling-grid artefact at non-mesh orders)
-                sg = math.tanh((w1 * l1 - w2 * l2) * P[_INV_VREG])
-                a1 += sg * k * l1
-                a2 += sg * k * l2
-        return ktot, a1, a2
+    e_d = 0.0
+    ed_dot = 0.0
+    e_b = 0.0
+    eb_dot = 0.0
+    shift = 0.0
+    s1 = 0.0
+    c1 = 1.0
+    sk = 0.0
+    ck = 1.0
+    kcur = 0.0
+    wb = 0.0
+    for n in range(te.shape[0]):
+        if te[n, _TE_GROUP] > 0.0:
+            if te[n, _TE_BASIS] == 0.0:
+                x = te[n, _TE_BASE] * th1
+                wb = te[n, _TE_BASE] * w1
+            else:
+                x = te[n, _TE_BASE] * th2
+                wb = te[n, _TE_BASE] * w2
+            s1 = math.sin(x)
+            c1 = math.cos(x)
+            sk = s1
+            ck = c1
+            kcur = 1.0
+        k = te[n, _TE_K]
+        while kcur < k:
+            sk, ck = sk * c1 + ck * s1, ck * c1 - sk * s1
+            kcur += 1.0
+        a = te[n, _TE_AD]
+        en = a * (sk * te[n, _TE_CD] + ck * te[n, _TE_SD])
+        e_d += en
+        ed_dot += a * k * wb * (ck * te[n, _TE_CD] - sk * te[n, _TE_SD])
+        if te[n, _TE_SHIFT] > 0.0:
+            shift += en
+        a = te[n, _TE_AB]
+        e_b += a * (sk * te[n, _TE_CB] + ck * te[n, _TE_SB])
+        eb_dot += a * k * wb * (ck * te[n, _TE_CB] - sk * te[n, _TE_SB])
+    return e_d, ed_dot, shift, e_b, eb_dot
 
 
-    @njit(cache=True, inline='always')
-    def _te(th1, th2, w1, w2, te):
-        """Transmission error on both flanks, their time derivatives and the runout part.
+@njit(cache=True, inline='always')
+def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref, thref0, ierr, loop, tooth_window):
+    """Right-hand side of Eq. 25 (+ motor DOF) on scalars (kept in registers).
 
-        Rows of ``te`` are grouped by base angle (pack_spec): one sin/cos per group,
-        harmonics k by rotation, sin(k x + phi) = s_k cos(phi) + c_k sin(phi).
-        Returns (e_d, e_d', shift, e_b, e_b').
-        """
-        e_d = 0.0
-        ed_dot = 0.0
-        e_b = 0.0
-        eb_dot = 0.0
-        shift = 0.0
-        s1 = 0.0
-        c1 = 1.0
-        sk = 0.0
-        ck = 1.0
-        kcur = 0.0
-        wb = 0.0
-        for n in range(te.shape[0]):
-            if te[n, _TE_GROUP] > 0.0:
-                if te[n, _TE_BASIS] == 0.0:
-                    x = te[n, _TE_BASE] * th1
-                    wb = te[n, _TE_BASE] * w1
-                else:
-                    x = te[n, _TE_BASE] * th2
-                    wb = te[n, _TE_BASE] * w2
-                s1 = math.sin(x)
-                c1 = math.cos(x)
-                sk = s1
-                ck = c1
-                kcur = 1.0
-            k = te[n, _TE_K]
-            while kcur < k:
-                sk, ck = sk * c1 + ck * s1, ck * c1 - sk * s1
-                kcur += 1.0
-            a = te[n, _TE_AD]
-            en = a * (sk * te[n, _TE_CD] + ck * te[n, _TE_SD])
-            e_d += en
-            ed_dot += a * k * wb * (ck * te[n, _TE_CD] - sk * te[n, _TE_SD])
-            if te[n, _TE_SHIFT] > 0.0:
-                shift += en
-            a = te[n, _TE_AB]
-            e_b += a * (sk * te[n, _TE_CB] + ck * te[n, _TE_SB])
-            eb_dot += a * k * wb * (ck * te[n, _TE_CB] - sk * te[n, _TE_SB])
-        return e_d, ed_dot, shift, e_b, eb_dot
-
-
-    @njit(cache=True, inline='always')
-    def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref, thref0, ierr, loop):
-        """Right-hand side of Eq. 25 (+ motor DOF) on scalars (kept in registers).
-
-        Returns (theta1'', theta2'', theta_m', theta_m'', F, k, contact state, T_in, T_out).
-        """
-        rb1 = P[_RB1]
-        rb2 = P[_RB2]
-        # unconditional call (zero-length loop without terms): a runtime branch around it
-        # made numba/LLVM compile the whole right-hand side 2x slower
-        ed, edd, shift, eb, ebd = _te(th1, th2, w1, w2, te)
-        # runout moves the contact geometry with the gear: pair phase theta1 - shift/rb1
-        ktot, a1, a2 = _stiffness(th1 - shift * P[_INV_RB1], w1, w2, P, kp, ftab)
-        dte = rb1 * th1 - rb2 * th2
-        ddte = rb1 * w1 - rb2 * w2
-        hb = P[_HB]
-        force = 0.0
-        state = 0.0
-        qd = dte - ed
-        if qd > hb:
-            state = 1.0
-            force = ktot * (qd - hb) + P[_CM] * (ddte - edd)
-            if force < 0.0:
+    Returns (theta1'', theta2'', theta_m', theta_m'', F, k, contact state, T_in, T_out).
+    """
+    rb1 = P[_RB1]
+    rb2 = P[_RB2]
+    # unconditional call (zero-length loop without terms): a runtime branch around it
+    # made numba/LLVM compile the whole right-hand side 2x slower
+    ed, edd, shift, eb, ebd = _te(th1, th2, w1, w2, te)
+    # runout moves the contact geometry with the gear: pair phase theta1 - shift/rb1
+    ktot, a1, a2 = _stiffness(th1 - shift * P[_INV_RB1], w1, w2, P, kp, ftab, tooth_window)
+    dte = rb1 * th1 - rb2 * th2
+    ddte = rb1 * w1 - rb2 * w2
+    hb = P[_HB]
+    force = 0.0
+    state = 0.0
+    qd = dte - ed
+    if qd > hb:
+        state = 1.0
+        force = ktot * (qd - hb) + P[_CM] * (ddte - edd)
+        if force < 0.0:
+            force = 0.0
+    else:
+        qb = dte - eb
+        if qb < -hb:
+            state = -1.0
+            force = ktot * (qb + hb) + P[_CM] * (ddte - ebd)
+            if force > 0.0:
                 force = 0.0
-        else:
-            qb = dte - eb
-            if qb < -hb:
-                state = -1.0
-                force = ktot * (qb + hb) + P[_CM] * (ddte - ebd)
-                if force > 0.0:
-                    force = 0.0
-        tf1 = 0.0
-        tf2 = 0.0
-        if P[_MU] > 0.0 and state > 0.0 and ktot > 0.0:
-            s = P[_MU] * force / ktot
-            tf1 = -s * a1
-            tf2 = s * a2
-        xb = w2 * P[_INV_BRAKE_W]
-        if xb > BRAKE_LINEAR_LIMIT:       # tanh(20) = 1 to machine precision
-            tout = load
-        elif xb < -BRAKE_LINEAR_LIMIT:
-            tout = -load
-        else:
-            tout = load * math.tanh(xb)
-        motor = P[_MOTOR] > 0.0
-        # the loop's angle: the pinion's minus its share of the mesh deflection (_RIGID = 0 on the
-        # bench; with angle_lock the rigid-body angle, which the mesh force does not move, so the loop
-        # does not damp the mesh vibration); with the motor DOF on the bench the motor's (_MSHARE = 1)
-        # or the pinion's (drive_loop 'pinion', _MSHARE = 0); with angle_lock the drive train's
-        # rigid-body angle (motor and pinion by their inertias, the static twist drive/k_s taken
-        # out), which the shaft mode does not move either
-        th_c = th1 - P[_RIGID] * (dte - P[_DTE0])
-        w_c = w1 - P[_RIGID] * ddte
-        if motor:
-            th_c = P[_MSHARE] * (thm - P[_TWIST] * drive) + (1.0 - P[_MSHARE]) * th_c
-            w_c = P[_MSHARE] * wm + (1.0 - P[_MSHARE]) * w_c
-        tdrive = drive
+    tf1 = 0.0
+    tf2 = 0.0
+    if P[_MU] > 0.0 and state > 0.0 and ktot > 0.0:
+        s = P[_MU] * force / ktot
+        tf1 = -s * a1
+        tf2 = s * a2
+    xb = w2 * P[_INV_BRAKE_W]
+    if xb > BRAKE_LINEAR_LIMIT:       # tanh(20) = 1 to machine precision
+        tout = load
+    elif xb < -BRAKE_LINEAR_LIMIT:
+        tout = -load
+    else:
+        tout = load * math.tanh(xb)
+    motor = P[_MOTOR] > 0.0
+    # the loop's angle: the pinion's minus its share of the mesh deflection (_RIGID = 0 on the
+    # bench; with angle_lock the rigid-body angle, which the mesh force does not move, so the loop
+    # does not damp the mesh vibration); with the motor DOF on the bench the motor's (_MSHARE = 1)
+    # or the pinion's (drive_loop 'pinion', _MSHARE = 0); with angle_lock the drive train's
+    # rigid-body angle (motor and pinion by their inertias, the static twist drive/k_s taken
+    # out), which the shaft mode does not move either
+    th_c = th1 - P[_RIGID] * (dte - P[_DTE0])
+    w_c = w1 - P[_RIGID] * ddte
+    if motor:
+        th_c = P[_MSHARE] * (thm - P[_TWIST] * drive) + (1.0 - P[_MSHARE]) * th_c
+        w_c = P[_MSHARE] * wm + (1.0 - P[_MSHARE]) * w_c
+    tdrive = drive
+    if loop:
+        tdrive += P[_KP] * (wref - w_c) + P[_KI] * (thref0 + wref * t_rel - th_c) + P[_KII] * ierr
+    if motor:
+        tin = P[_KS] * (thm - th1) + P[_CS] * (wm - w1)
+        dwm = (tdrive - tin) * P[_INV_IM]
+        dw1 = (tin - rb1 * force + tf1) * P[_INV_I1]
+        dthm = wm
+    else:
+        tin = tdrive
+        dw1 = (tin - rb1 * force + tf1) * P[_INV_I1]
+        dthm = w1
+        dwm = dw1
+    dw2 = (rb2 * force + tf2 - tout) * P[_INV_I2]
+    return dw1, dw2, dthm, dwm, force, ktot, state, tin, tout
+
+@njit(cache=True, inline='always')
+def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, tooth_window):
+    """Advance ``out.shape[0]`` output samples with classical RK4 (n_sub steps each).
+
+    Row s of ``out`` is the plant at the start of sample s; inputs are held over the
+    sample; ``P`` is the packed parameter tuple of :func:`pack_spec`; ``tooth_window``
+    (:func:`kernel_window`) a constant of the build that inlines this (:data:`_ADVANCE`).
+    """
+    n = out.shape[0]
+    th1, th2, w1, w2, thm, wm = y[0], y[1], y[2], y[3], y[4], y[5]
+    rb1 = P[_RB1]
+    rb2 = P[_RB2]
+    for s in range(n):
+        d = drive[s]
+        ld = load[s]
+        wr = wref[s] if loop else 0.0
+        tr0 = thref[0]
+        ie = thref[1]
+        # angle error of the loop's angle at the sample start (integral action of the angle lock)
+        err0 = th1 - P[_RIGID] * (rb1 * th1 - rb2 * th2 - P[_DTE0])
+        if P[_MOTOR] > 0.0:
+            err0 = P[_MSHARE] * (thm - P[_TWIST] * d) + (1.0 - P[_MSHARE]) * err0
+        err0 = tr0 - err0
+        ns = n_sub
+        if abs(w2 * P[_INV_BRAKE_W]) < BRAKE_LINEAR_LIMIT:
+            # near standstill the brake is a stiff viscous term, rate load/(0.5 rad/s I2):
+            # keep rate * h <= 1 (RK4 is unstable above 2.78)
+            ns = max(n_sub, int(math.ceil(ld * P[_INV_BRAKE_W] * P[_INV_I2] * dt)))
+        h = dt / ns
+        for sub in range(ns):
+            t0 = sub * h
+            hh = 0.5 * h
+            # stage 1 (its derivative at the sample start also gives the outputs)
+            a1, b1, c1, d1, force, ktot, state, tin, tout = _deriv(
+                th1, th2, w1, w2, thm, wm, t0, P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+            if sub == 0:
+                out[s, 0] = th1
+                out[s, 1] = th2
+                out[s, 2] = w1
+                out[s, 3] = w2
+                out[s, 4] = thm
+                out[s, 5] = rb1 * th1 - rb2 * th2
+                out[s, 6] = rb1 * a1 - rb2 * b1
+                out[s, 7] = force
+                out[s, 8] = ktot
+                out[s, 9] = state
+                out[s, 10] = tin
+                out[s, 11] = tout
+            # dtheta/dt at the stages: w, w + h/2 a1, w + h/2 a2, w + h a3
+            v1, v2 = w1 + hh * a1, w2 + hh * b1
+            a2, b2, c2, d2, _, _, _, _, _ = _deriv(
+                th1 + hh * w1, th2 + hh * w2, v1, v2, thm + hh * c1, wm + hh * d1, t0 + hh,
+                P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+            u1, u2 = w1 + hh * a2, w2 + hh * b2
+            a3, b3, c3, d3, _, _, _, _, _ = _deriv(
+                th1 + hh * v1, th2 + hh * v2, u1, u2, thm + hh * c2, wm + hh * d2, t0 + hh,
+                P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+            x1, x2 = w1 + h * a3, w2 + h * b3
+            a4, b4, c4, d4, _, _, _, _, _ = _deriv(
+                th1 + h * u1, th2 + h * u2, x1, x2, thm + h * c3, wm + h * d3, t0 + h,
+                P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+            th1 += h / 6.0 * (w1 + 2.0 * v1 + 2.0 * u1 + x1)
+            th2 += h / 6.0 * (w2 + 2.0 * v2 + 2.0 * u2 + x2)
+            thm += h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+            w1 += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            w2 += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            wm += h / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
         if loop:
-            tdrive += P[_KP] * (wref - w_c) + P[_KI] * (thref0 + wref * t_rel - th_c) + P[_KII] * ierr
-        if motor:
-            tin = P[_KS] * (thm - th1) + P[_CS] * (wm - w1)
-            dwm = (tdrive - tin) * P[_INV_IM]
-            dw1 = (tin - rb1 * force + tf1) * P[_INV_I1]
-            dthm = wm
-        else:
-            tin = tdrive
-            dw1 = (tin - rb1 * force + tf1) * P[_INV_I1]
-            dthm = w1
-            dwm = dw1
-        dw2 = (rb2 * force + tf2 - tout) * P[_INV_I2]
-        return dw1, dw2, dthm, dwm, force, ktot, state, tin, tout
-
-    @njit(cache=True)
-    def _advance(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
-        """Advance ``out.shape[0]`` output samples with classical RK4 (n_sub steps each).
-
-        Row s of ``out`` is the plant at the start of sample s; inputs are held over the
-        sample; ``P`` is the packed parameter tuple of :func:`pack_spec`.
-        """
-        n = out.shape[0]
-        th1, th2, w1, w2, thm, wm = y[0], y[1], y[2], y[3], y[4], y[5]
-        rb1 = P[_RB1]
-        rb2 = P[_RB2]
-        for s in range(n):
-            d = drive[s]
-            ld = load[s]
-            wr = wref[s] if loop else 0.0
-            tr0 = thref[0]
-            ie = thref[1]
-            # angle error of the loop's angle at the sample start (integral action of the angle lock)
-            err0 = th1 - P[_RIGID] * (rb1 * th1 - rb2 * th2 - P[_DTE0])
-            if P[_MOTOR] > 0.0:
-                err0 = P[_MSHARE] * (thm - P[_TWIST] * d) + (1.0 - P[_MSHARE]) * err0
-            err0 = tr0 - err0
-            ns = n_sub
-            if abs(w2 * P[_INV_BRAKE_W]) < BRAKE_LINEAR_LIMIT:
-                # near standstill the brake is a stiff viscous term, rate load/(0.5 rad/s I2):
-                # keep rate * h <= 1 (RK4 is unstable above 2.78)
-                ns = max(n_sub, int(math.ceil(ld * P[_INV_BRAKE_W] * P[_INV_I2] * dt)))
-            h = dt / ns
-            for sub in range(ns):
-                t0 = sub * h
-                hh = 0.5 * h
-                # stage 1 (its derivative at the sample start also gives the outputs)
-                a1, b1, c1, d1, force, ktot, state, tin, tout = _deriv(
-                    th1, th2, w1, w2, thm, wm, t0, P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
-                if sub == 0:
-                    out[s, 0] = th1
-                    out[s, 1] = th2
-                    out[s, 2] = w1
-                    out[s, 3] = w2
-                    out[s, 4] = thm
-                    out[s, 5] = rb1 * th1 - rb2 * th2
-                    out[s, 6] = rb1 * a1 - rb2 * b1
-                    out[s, 7] = force
-                    out[s, 8] = ktot
-                    out[s, 9] = state
-                    out[s, 10] = tin
-                    out[s, 11] = tout
-                # dtheta/dt at the stages: w, w + h/2 a1, w + h/2 a2, w + h a3
-                v1, v2 = w1 + hh * a1, w2 + hh * b1
-                a2, b2, c2, d2, _, _, _, _, _ = _deriv(
-                    th1 + hh * w1, th2 + hh * w2, v1, v2, thm + hh * c1, wm + hh * d1, t0 + hh,
-                    P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
-                u1, u2 = w1 + hh * a2, w2 + hh * b2
-                a3, b3, c3, d3, _, _, _, _, _ = _deriv(
-                    th1 + hh * v1, th2 + hh * v2, u1, u2, thm + hh * c2, wm + hh * d2, t0 + hh,
-                    P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
-                x1, x2 = w1 + h * a3, w2 + h * b3
-                a4, b4, c4, d4, _, _, _, _, _ = _deriv(
-                    th1 + h * u1, th2 + h * u2, x1, x2, thm + h * c3, wm + h * d3, t0 + h,
-                    P, kp, ftab, te, d, ld, wr, tr0, ie, loop)
-                th1 += h / 6.0 * (w1 + 2.0 * v1 + 2.0 * u1 + x1)
-                th2 += h / 6.0 * (w2 + 2.0 * v2 + 2.0 * u2 + x2)
-                thm += h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-                w1 += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-                w2 += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                wm += h / 6.0 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-            if loop:
-                thref[0] = tr0 + wr * dt
-                thref[1] = ie + err0 * dt
-        y[0] = th1
-        y[1] = th2
-        y[2] = w1
-        y[3] = w2
-        y[4] = thm
-        y[5] = wm
-
-    return _deriv, _advance
+            thref[0] = tr0 + wr * dt
+            thref[1] = ie + err0 * dt
+    y[0] = th1
+    y[1] = th2
+    y[2] = w1
+    y[3] = w2
+    y[4] = thm
+    y[5] = wm
 
 
-#: The kernels by ``tooth_window`` (:func:`_kernels`); the general right-hand side serves the reference RHS.
-_KERNELS = {window: _kernels(window) for window in (False, True)}
-_deriv = _KERNELS[True][0]
+@njit(cache=True)
+def _advance_whole_engagement(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
+    """:func:`_rk4_samples` of a model whose tooth factors act over the whole engagement."""
+    _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, False)
+
+
+@njit(cache=True)
+def _advance_tooth_window(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
+    """:func:`_rk4_samples` of a model with a tooth factor over a window of the engagement."""
+    _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, True)
+
+
+#: The compiled RK4 loop by :func:`kernel_window`. Two builds, not a run-time flag: the window's few
+#: lines in the right-hand side, never taken by a model without it, made numba/LLVM compile the whole
+#: RK4 step 40 % slower (measured: 100 against 140 ns per sample of the paper model). Module-level
+#: functions, so that numba's cache holds them (closures of a kernel factory recompiled in every
+#: process: 8-10 s before the first sample).
+_ADVANCE = {False: _advance_whole_engagement, True: _advance_tooth_window}
+
+
+
 
 
 
@@ -367,6 +377,12 @@ _deriv = _KERNELS[True][0]
 #: motor (its own encoder, the servo's usual loop) or on the pinion side of the shaft (a speed
 #: pickup on the reducer output / torque-meter shaft).
 DRIVE_LOOPS = ('motor', 'pinion')
+
+
+def kernel_window(P):
+    """True when a packed spec's tooth factor acts over a window of the engagement (the kernel's
+    ``tooth_window`` build)."""
+    return bool(P[_TOOTH] > 0.0 and (P[_WIN_LO] > 0.0 or P[_WIN_HI] < P[_ENGAGE]))
 
 
 def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, angle_lock=False, drive_loop='motor'):
@@ -645,8 +661,7 @@ class PlantStepper:
         self.pinion_speed_rpm = self.spec.pinion_speed_rpm
         self._P, self._kp, self._ftab, self._te = pack_spec(self.spec, self.speed_loop_bandwidth_hz,
                                                             self.angle_lock, self.drive_loop)
-        P = self._P
-        self._advance = _KERNELS[P[_TOOTH] > 0.0 and (P[_WIN_LO] > 0.0 or P[_WIN_HI] < P[_ENGAGE])][1]
+        self._advance = _ADVANCE[kernel_window(self._P)]
         self.substeps = self._fixed_substeps or substeps_for(
             self.spec, self.sample_rate_hz, self.speed_loop_bandwidth_hz)
 
@@ -694,8 +709,8 @@ class PlantStepper:
         real-time plant calls this before its first block.
         """
         self._advance(self._y.copy(), self._thref.copy(), 1.0 / self.sample_rate_hz, self.substeps, self._P,
-                 self._kp, self._ftab, self._te, np.zeros(1), np.zeros(1), np.zeros(1), False,
-                 np.empty((1, len(CHANNELS))))
+                      self._kp, self._ftab, self._te, np.zeros(1), np.zeros(1), np.zeros(1), False,
+                      np.empty((1, len(CHANNELS))))
 
     def advance(self, n_samples, drive_torque_nm, load_torque_nm, speed_reference_rad_s=None):
         """Integrate ``n_samples`` output samples.
@@ -737,7 +752,7 @@ class PlantStepper:
                 self._loop_on = True
         out = np.empty((n, len(CHANNELS)))
         self._advance(self._y, self._thref, 1.0 / self.sample_rate_hz, self.substeps, self._P,
-                 self._kp, self._ftab, self._te, drive, load, wref, self._loop_on, out)
+                      self._kp, self._ftab, self._te, drive, load, wref, self._loop_on, out)
         if not np.all(np.isfinite(self._y)):
             raise FloatingPointError('the integration diverged (non-finite state); '
                                      'reduce the RK4 step (substeps) or check the parameters')

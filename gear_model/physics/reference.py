@@ -29,15 +29,15 @@ from numba import njit
 
 from gear_model.physics.dynamics import (BRAKE_SPEED_SCALE_RAD_S, CHANNELS,
                                          DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, FRICTION_REGULARISATION_M_S, SimulationResult,
-                                         _deriv, pack_spec, static_rolling_state)
+                                         _deriv, kernel_window, pack_spec, static_rolling_state)
 
 __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
 
 
 @njit(cache=True)
-def _compiled_rhs(t, y, P, kp, ftab, te, drive, load, wref, thref0, loop):
+def _compiled_rhs(t, y, P, kp, ftab, te, drive, load, wref, thref0, loop, tooth_window):
     a1, b1, c1, d1, _, _, _, _, _ = _deriv(y[0], y[1], y[2], y[3], y[4], y[5], t, P, kp, ftab,
-                                           te, drive, load, wref, thref0, 0.0, loop)
+                                           te, drive, load, wref, thref0, 0.0, loop, tooth_window)
     out = np.empty(6)
     out[0] = y[2]
     out[1] = y[3]
@@ -64,7 +64,7 @@ class CompiledRHS:
 
     def __call__(self, t, y):
         P, kp, ftab, te = self.packed
-        return _compiled_rhs(t, y, P, kp, ftab, te, *self.args)
+        return _compiled_rhs(t, y, P, kp, ftab, te, *self.args, kernel_window(P))
 
 
 class ReferenceRHS:
