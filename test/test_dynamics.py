@@ -121,6 +121,33 @@ def test_stepper_in_500_sample_blocks_equals_one_batch(paper):
     assert full.shape == (2000, len(CHANNELS))
 
 
+_CACHE_PROBE = """
+import json
+from gear_model.physics import dynamics
+from gear_model.physics.model import GearPairModel
+from gear_model.analysis.compare import default_model_path
+model = GearPairModel.from_yaml(default_model_path())
+for m in (model, model.with_effect('tooth_defect', wheel_tooth=3, stiffness_loss=0.3, loss_zone=1)):
+    dynamics.PlantStepper(m).warm_up()
+print(json.dumps({f.__name__: [len(f.stats.cache_hits), len(f.stats.cache_misses)]
+                  for f in dynamics._ADVANCE.values()}))
+"""
+
+
+def test_a_new_process_loads_both_kernel_builds_from_numbas_cache():
+    """Each kernel build is compiled once and cached: a second process loads it (a cache hit, no
+    miss), so a command or a node does not spend seconds compiling before its first sample."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    repo = Path(__file__).resolve().parents[1]
+    runs = [subprocess.run([sys.executable, '-c', _CACHE_PROBE], cwd=repo, capture_output=True, text=True,
+                           check=True) for _ in range(2)]
+    stats = json.loads(runs[1].stdout)
+    assert stats == {'_advance_whole_engagement': [1, 0], '_advance_tooth_window': [1, 0]}, stats
+
+
 def test_warm_up_leaves_the_state_alone(paper):
     warm, cold = PlantStepper(paper, 50_000, 5.0, 600), PlantStepper(paper, 50_000, 5.0, 600)
     before = warm.get_state()
