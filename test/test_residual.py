@@ -17,8 +17,8 @@ from gear_model.analysis.calibration import CALIBRATION_TOLERANCE
 from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import default_model_path
 from gear_model.physics.model import GearPairModel
-from gear_model.analysis.residual import (Comparison, alias_families, discrepancy_floor, discrepancy_variances, family_chi2,
-                                          order_family)
+from gear_model.analysis.residual import (TORQUE_BALANCE, Comparison, alias_families, discrepancy_floor,
+                                          discrepancy_variances, family_chi2, order_family)
 
 MODEL = GearPairModel.from_yaml(default_model_path())
 
@@ -90,6 +90,26 @@ def test_a_comparison_judged_with_its_discrepancy_floor_is_at_its_floor(comparis
     row = next(f for f in family_chi2(added, judged) if f['family'] == 'pinion order 3')
     assert not row['above_floor'], row
     assert not any(f['above_floor'] for f in family_chi2(added, judged)), family_chi2(added, judged)[:3]
+
+
+def test_a_loss_the_model_lacks_is_kept_as_the_torque_balances_discrepancy(comparison):
+    """The bench loses 0.05 N m more than the model (bearings at this speed: a loss of another form):
+    the torque balance is above its floor, calibration's discrepancy floor keeps that loss, and judged
+    against it the torque balance is at its floor."""
+    m = comparison.measurement
+    lossy = replace(m, input_torque_nm=m.input_torque_nm + 0.05)
+    bench = Comparison(lossy, MODEL, comparison.chain, CALIBRATION_TOLERANCE, accel_gain_sd=0.0,
+                       torque_covariance=np.zeros((4, 4)))
+    evaluation = bench.evaluate(MODEL)[0]
+
+    def balance(c):
+        return next(f for f in family_chi2(c.evaluate(MODEL)[0], c) if f['family'] == 'torque balance')
+
+    assert balance(bench)['above_floor'], balance(bench)
+    floor = discrepancy_floor(evaluation, bench)
+    assert math.sqrt(floor[TORQUE_BALANCE][0]['variance']) == pytest.approx(0.05, rel=0.2)
+    judged = bench.with_floor(discrepancy=discrepancy_variances(floor))
+    assert not balance(judged)['above_floor'], balance(judged)
 
 
 def test_an_excess_one_sensor_alone_sees_is_above_the_floor(comparison):

@@ -31,7 +31,8 @@ import numpy as np
 
 from gear_model.analysis.fitting import IDENTIFIED_SD_RATIO, CachedResidual, FreeParameter, refine
 from gear_model.physics.parameters import ParameterError
-from gear_model.analysis.residual import (BLOCKS, TORQUE_KEYS, Comparison, discrepancy_floor, family_chi2)
+from gear_model.analysis.residual import (BLOCKS, TORQUE_BALANCE, TORQUE_KEYS, Comparison, discrepancy_floor,
+                                          family_chi2)
 from gear_model.bench.chain import read_model_sensors
 from gear_model.bench.sensors import AccelerometerModel
 
@@ -208,9 +209,9 @@ def discrepancy_from_section(rows):
         except (KeyError, TypeError, ValueError):
             raise ParameterError('calibration.discrepancy[%d]' % i, row, '{signal, shaft, family, variance, spread, '
                                  'unit} as gear-bench calibrate writes it') from None
-        if block not in BLOCKS or family < 0 or not variance >= 0.0:
-            raise ParameterError('calibration.discrepancy[%d]' % i, row, 'signal dte|accel|torque, shaft pinion|wheel, '
-                                 'family >= 0, variance >= 0')
+        if (block not in BLOCKS and block != TORQUE_BALANCE) or family < 0 or not variance >= 0.0:
+            raise ParameterError('calibration.discrepancy[%d]' % i, row, 'signal dte|accel|torque, shaft pinion|wheel '
+                                 '(or signal torque, shaft balance: the loss torque), family >= 0, variance >= 0')
         out.setdefault(block, {})[family] = variance
     return out
 

@@ -38,7 +38,8 @@ left on a healthy run of this bench, an error of form that no value fits,
 weighed alike; real and imaginary parts become two entries of the residual
 vector. A torque-balance entry per condition adds
 ``(L_measured - L_model) / sigma_T``, ``L`` the input torque minus the output
-torque referred to the input (friction loss). When the model is right,
+torque referred to the input (friction loss), ``sigma_T^2`` the torque meters'
+variance plus the bench's discrepancy of the loss (:data:`TORQUE_BALANCE`). When the model is right,
 ``sum(r^2)`` is a chi-square with ``dof = len(r)`` degrees of freedom.
 
 A condition whose accelerometer clipped (samples on the DAQ's rails,
@@ -64,7 +65,11 @@ from gear_model.analysis.signature import (BLOCKS, integration_floor, measured_s
 __all__ = ['ConditionTarget', 'Evaluation', 'Residual', 'Comparison', 'loss_torque_sd_nm', 'PHASE_GRID_POINTS',
            'TORQUE_KEYS', 'TORQUE_PRIOR_SD', 'MIN_TORQUE_SD_NM', 'FAMILY_Z_LIMIT', 'FAMILY_RATIO_LIMIT',
            'order_terms', 'family_row', 'alias_families', 'ALIAS_MULTIPLES', 'ALIAS_ORDER_TOLERANCE',
-           'order_family', 'family_chi2', 'discrepancy_floor', 'discrepancy_variances', 'DISCREPANCY_BAND_PER_TOOTH']
+           'order_family', 'family_chi2', 'discrepancy_floor', 'discrepancy_variances', 'DISCREPANCY_BAND_PER_TOOTH',
+           'TORQUE_BALANCE']
+
+#: The discrepancy floor's key of the torque balance (family 0: one loss per condition) [(N m)^2].
+TORQUE_BALANCE = ('torque', 'balance')
 
 #: Points of the mesh-phase grid over one pinion tooth pitch (before the scalar search).
 PHASE_GRID_POINTS = 48
@@ -198,7 +203,8 @@ class Residual:
         Prior standard deviation of the profiled accelerometer gain scale (0: not profiled).
     discrepancy : dict, optional
         The bench's discrepancy floor, ``{(signal, shaft): {family: variance per order}}``
-        (:func:`discrepancy_floor`; physical units: m^2, (m/s^2)^2).
+        (:func:`discrepancy_floor`; physical units: m^2, (m/s^2)^2), and of the loss torque,
+        ``{TORQUE_BALANCE: {0: variance}}`` [(N m)^2].
     """
 
     def __init__(self, targets, geometry, chain, sample_rate_hz, base, tolerance, accel_gain_sd, discrepancy=None):
@@ -339,8 +345,10 @@ class Residual:
             parts.append(vec)
             chi2_blocks[i, signal, shaft] = float(vec @ vec)
             dof_blocks[i, signal, shaft] = 2 * int(np.count_nonzero(w))
+        loss_floor = self.discrepancy.get(TORQUE_BALANCE, {}).get(0, 0.0)
         for i, (t, loss) in enumerate(zip(self.targets, losses)):
-            r = (t.loss_torque_nm(chain, self.geometry.z1, self.geometry.z2) - loss) / t.torque_sd_nm
+            r = ((t.loss_torque_nm(chain, self.geometry.z1, self.geometry.z2) - loss)
+                 / math.sqrt(t.torque_sd_nm ** 2 + loss_floor))
             parts.append(np.array([r]))
             chi2_blocks[i, 'torque', ''] = r * r
             dof_blocks[i, 'torque', ''] = 1
@@ -747,6 +755,10 @@ def discrepancy_floor(evaluation, comparison, span='full'):
     comparison : Comparison
         Its comparison (noise, tolerance, orders).
 
+    The torque balance (:data:`TORQUE_BALANCE`) gets the worst condition's
+    excess of the squared loss-torque residual over its variance (a loss the
+    model's form does not have, e.g. the bench's bearings at this speed).
+
     Returns
     -------
     dict
@@ -780,6 +792,11 @@ def discrepancy_floor(evaluation, comparison, span='full'):
             spread = max(float(np.std(per_condition, ddof=1)) if per_condition.size > 1 else 0.0, statistical)
             table[int(f)] = {'variance': max(float(level), 0.0), 'spread': spread}
         out[signal, shaft] = table
+    loss_floor = residual.discrepancy.get(TORQUE_BALANCE, {}).get(0, 0.0)
+    excess = [evaluation.chi2_blocks[i, 'torque', ''] * (t.torque_sd_nm ** 2 + loss_floor) - t.torque_sd_nm ** 2
+              for i, t in enumerate(residual.targets)]
+    out[TORQUE_BALANCE] = {0: {'variance': max(max(excess), 0.0),
+                               'spread': float(np.std(excess, ddof=1)) if len(excess) > 1 else 0.0}}
     return out
 
 
