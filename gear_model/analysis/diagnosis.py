@@ -406,7 +406,7 @@ class _Problem:
         """
         n = 0
         loss = 'cauchy' if hypothesis is None else 'linear'
-        held = {p.name: p.prior_centre for p in self.nuisance}
+        held = self.held()
         start = dict(starts[0])
         if hypothesis is not None:
             own = self.residual(hypothesis, 'window', fixed_nuisance=held)
@@ -417,7 +417,20 @@ class _Problem:
         fit_w = refine(window, choose_forms(window, start), max_nfev=REFINE_EVALUATIONS, loss=loss)
         full = self.residual(hypothesis, 'full')
         fit = refine(full, choose_forms(full, fit_w.values), max_nfev=2, loss=loss)
-        return fit, n + window.n_evaluations + full.n_evaluations
+        return fit, n + window.n_evaluations + full.n_evaluations, start
+
+    def held(self):
+        """The nuisances at their prior centres (the calibration's values)."""
+        return {p.name: p.prior_centre for p in self.nuisance}
+
+    def fit_held(self, hypothesis, start):
+        """A Gauss-Newton step on the whole bag from ``start`` (the windows' fit of the hypothesis' own
+        parameters, :meth:`fit`) with the nuisances held at the calibration: ``(fit, replays)``."""
+        held = self.held()
+        full = self.residual(hypothesis, 'full', fixed_nuisance=held)
+        own = {k: v for k, v in start.items() if k not in held}
+        fit = refine(full, choose_forms(full, own), max_nfev=2)
+        return replace(fit, values=dict(fit.values, **held)), full.n_evaluations
 
 
 def _within_prior(parameter):
@@ -497,7 +510,7 @@ class _Null:
 
 
 def _fit_null(problem):
-    fit, _ = problem.fit(None, [problem.centres()])
+    fit = problem.fit(None, [problem.centres()])[0]
     values = {p.name: fit.values[p.name] for p in problem.nuisance + problem.forms}
     evaluation = problem.evaluate(None, values)
     return _Null(values=values, evaluation=evaluation, cost=fit.cost + fit.prior_cost, n_data=fit.n_data,
@@ -706,10 +719,25 @@ class _Judge:
         self.n_window = comparison.evaluate(problem.model, span='window')[0].dof
 
     def refined(self, hypothesis, values, n_sweep):
+        """The refined Candidate of a hypothesis. When the joint fit drags a nuisance beyond
+        ``NUISANCE_LIMIT_SD`` (a bench value re-tuned to absorb what the effect's form leaves), the fit
+        with the nuisances held at the calibration is judged too, and is the candidate when it may
+        be the verdict (it says so: ``judged['held_nuisances']``, the joint fit's shifts)."""
+        problem = self.problem
+        turns = START_TURNS if _matches(hypothesis, self.null) else 1
+        fit, n_fit, start = problem.fit(hypothesis, _starts(hypothesis, values, turns))
+        joint = self._candidate(hypothesis, fit, n_sweep + n_fit)
+        shifts = joint.judged['nuisance_shift_sd']
+        if joint.eligible or max(shifts.values(), default=0.0) <= NUISANCE_LIMIT_SD:
+            return joint
+        fit_h, n_held = problem.fit_held(hypothesis, start)
+        held = self._candidate(hypothesis, fit_h, joint.n_replays + n_held, held_nuisances=shifts)
+        return held if held.eligible else joint
+
+    def _candidate(self, hypothesis, fit, n_replays, held_nuisances=None):
+        """A refined hypothesis' Candidate from its fit on the whole bag, judged against the null."""
         problem, null = self.problem, self.null
         share = _signature_share(hypothesis, null)
-        turns = START_TURNS if _matches(hypothesis, null) else 1
-        fit, n_fit = problem.fit(hypothesis, _starts(hypothesis, values, turns))
         model, chain = problem.build(hypothesis, fit.values)
         after_eval = problem.comparison.evaluate(model, chain)[0]
         k = _n_parameters(hypothesis)
@@ -729,6 +757,7 @@ class _Judge:
             'remainder': self._remainder(model, chain, families, labels),
             'forms': {p.name: _form_value(p, fit.values[p.name]) for p in hypothesis.free + problem.forms
                       if p.kind == 'form'},
+            'held_nuisances': held_nuisances,
         }
         own = {p.name: fit.values[p.name] for p in hypothesis.free}
         nuisance = {p.name: fit.values[p.name] for p in problem.nuisance}
@@ -741,7 +770,7 @@ class _Judge:
             error_before=self.before, error_after=after,
             explained_fraction=_explained(null.evaluation.chi2, after_eval.chi2, null.evaluation.dof),
             delta_bic=delta_bic, n_parameters=k, evidence='', eligible=_eligible(delta_bic, judged),
-            n_replays=n_sweep + n_fit, model=fitted, judged=judged)
+            n_replays=n_replays, model=fitted, judged=judged)
 
     def _remainder(self, model, chain, families, labels):
         """The candidate's remainder (:func:`_remainder`); the families it leaves untouched are judged with
@@ -1010,6 +1039,9 @@ def _evidence(candidate, hypotheses, comparison):
             100 * j['signature_explained'], ', '.join(j['signature_families']), 100 * j['signature_share']))
         if j['forms']:
             words.append('forms: ' + ', '.join('%s = %s' % kv for kv in j['forms'].items()))
+        if j.get('held_nuisances'):
+            words.append('fitted with the nuisances held at the calibration: the joint fit dragged %s' % ', '.join(
+                '%s %.1f sd' % kv for kv in j['held_nuisances'].items() if kv[1] > NUISANCE_LIMIT_SD))
         if not c.eligible:
             words.append('NOT a verdict: ' + _why_not(c))
     hyp = next(h for h in hypotheses if h.name == c.name)
