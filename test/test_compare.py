@@ -11,7 +11,7 @@ from gear_bench.bags.reader import load_measurement
 from gear_bench.bags.synthesis import synthesize_bag
 from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import compare as compare_with_chain, compare_history, default_model_path
-from gear_model.analysis.measurement import find_segments
+from gear_model.analysis.measurement import find_segments, oscillation
 from gear_model.physics.model import GearPairModel
 from gear_model.physics.parameters import ParameterError
 
@@ -131,6 +131,19 @@ def test_find_segments_splits_at_steps_ramps_and_gaps():
     assert segs[0].start_s == pytest.approx(1.2, abs=0.06) and segs[0].stop_s == pytest.approx(3.5, abs=0.06)
     gapped = find_segments(t, speed, torque, torque * 37 / 21, wheel_rpm, settle_s=0.2, gap_times_s=[2.5])
     assert len(gapped) == 3 and gapped[1].start_s >= 2.5
+
+
+def test_a_record_whose_drive_train_oscillates_says_so_instead_of_record_longer():
+    """A shaft resonance swinging the speed +-20 % has no steady condition; the reason given is the
+    oscillation with its size, not the length of the record. A steady record gives no such reason."""
+    fs = 50_000.0
+    t = np.arange(int(2 * fs)) / fs
+    rng = np.random.default_rng(0)
+    steady = oscillation(t, 600.0 + 0.5 * rng.standard_normal(t.size), 5.0 + 0.05 * rng.standard_normal(t.size))
+    assert steady == ''
+    swing = np.sin(2 * np.pi * 525.0 * t)
+    words = oscillation(t, 750.0 + 150.0 * swing, 8.0 + 50.0 * swing)
+    assert 'oscillates' in words and '+-106 rpm' in words and 'about 750 rpm' in words and '+-35.4 N m' in words
 
 
 def test_compare_without_a_condition_says_so(null_bag, model):

@@ -63,6 +63,37 @@ class Segment:
         return '%.0f rpm, %.2f N m' % (self.pinion_speed_rpm, self.input_torque_nm)
 
 
+#: Speed swing (sd within SWING_WINDOW_S windows, share of the mean speed) above which a record's
+#: drive train is said to oscillate rather than to run steadily.
+SWING_SHARE = 0.05
+SWING_WINDOW_S = 0.05
+
+
+def oscillation(time_s, input_speed_rpm, input_torque_nm):
+    """Why no condition is steady, when the drive train oscillates: the speed swinging by more than
+    ``SWING_SHARE`` of its mean within ``SWING_WINDOW_S`` windows (median over the second half of
+    the record), in words; '' otherwise."""
+    t = np.asarray(time_s, dtype=float)
+    half = t >= t[0] + 0.5 * (t[-1] - t[0])
+    w = max(2, int(round(SWING_WINDOW_S / np.median(np.diff(t)))))
+
+    def swing(values):
+        v = np.asarray(values, dtype=float)[half]
+        v = v[:v.size // w * w].reshape(-1, w)
+        return float(np.median(v.std(axis=1))), float(np.mean(v))
+
+    if half.sum() < 2 * w:
+        return ''
+    speed_sd, speed = swing(input_speed_rpm)
+    torque_sd, torque = swing(input_torque_nm)
+    if not speed_sd > SWING_SHARE * abs(speed):
+        return ''
+    return ('the drive train oscillates: within %.2f s the input speed swings +-%.0f rpm (sd) about %.0f rpm and '
+            'the input torque +-%.1f N m about %.1f N m (a shaft resonance excited by the mesh, or an unstable '
+            'speed loop); record at another speed, or damp or retune the drive' % (
+                SWING_WINDOW_S, speed_sd, speed, torque_sd, torque))
+
+
 def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, output_speed_rpm,
                   min_wheel_revolutions=3.0, settle_s=0.3, window_s=0.05, gap_times_s=()):
     """Steady plateaus of measured speed and torques.
@@ -271,8 +302,9 @@ class Measurement:
         m.segments = find_segments(m.time_s, m.input_speed_rpm, m.input_torque_nm, m.output_torque_nm,
                                    m.output_speed_rpm, gap_times_s=gap_times, **segment_options)
         if not m.segments:
-            m.warnings.append('no steady operating condition of >= 3 wheel revolutions found: '
-                              'record longer at constant speed and load')
+            m.warnings.append('no steady operating condition of >= 3 wheel revolutions found: ' + (
+                oscillation(m.time_s, m.input_speed_rpm, m.input_torque_nm)
+                or 'record longer at constant speed and load'))
         return m
 
     def accel_saturation(self, segment):
