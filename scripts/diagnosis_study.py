@@ -30,6 +30,7 @@ from gear_model.bench.chain import MeasurementChain
 from gear_model.analysis.compare import default_model_path
 from gear_model.analysis.diagnosis import diagnose
 from gear_model.physics.model import GearPairModel
+from gear_model.physics.parameters import ParameterError
 
 
 def parameter_errors(truth, fitted, sd):
@@ -76,7 +77,15 @@ def run_bench(base, seed, out, rpm=600.0):
         bag = '%s/b%d_%s' % (out, seed, name)
         angle = record(bag, base, draw, ops, effects=truth, seed=seed * 100 + index + 1, start=start)
         started = time.perf_counter()
-        result = diagnose(load_measurement(bag), model, chain)
+        try:
+            result = diagnose(load_measurement(bag), model, chain)
+        except ParameterError as e:
+            # a bag no diagnosis can take (e.g. a drive train in resonance: no steady condition) is a
+            # wrong case, with the reason the user is given
+            print('  %-24s %-7s %5.1f s WRONG %s' % (name, start, time.perf_counter() - started, e), flush=True)
+            cases.append(dict(name=name, right=False, seconds=time.perf_counter() - started, errors={}, z={},
+                              forms=dict(draw.forms)))
+            continue
         seconds = time.perf_counter() - started
         right = (result.verdict['kind'] == 'no_missing_effect' if name == 'healthy'
                  else result.verdict.get('effect') == name)
