@@ -6,7 +6,8 @@ run with a hidden pinion runout on it (5 and 10 N m at 600 rpm, 5 s each),
 calibrates the paper model on the healthy run (not timed) and times
 ``diagnose`` of the faulty run with every catalogue candidate and the
 recalibration. Prints the wall time (target <= 60 s on the project's
-2-core machine), the number of model replays and the time per replay.
+2-core machine), the number of model replays, replays per second of wall time and the
+wall time per replay.
 """
 import json
 import os
@@ -67,6 +68,7 @@ def run(args):
         'diagnose_wall_s': round(diagnose_s, 2), 'target_s': TARGET_S,
         'model_replays': result.n_simulations,
         'time_per_replay_ms': round(1e3 * diagnose_s / max(result.n_simulations, 1), 1),
+        'replays_per_s': round(result.n_simulations / diagnose_s, 1),
         'bag_load_s': round(load_s, 2), 'bag_synthesis_s': round(synth_s, 2),
         'verdict': result.verdict['text'], 'cpu_count': os.cpu_count(),
         'load_average': round(os.getloadavg()[0], 2),
@@ -75,9 +77,10 @@ def run(args):
         print(json.dumps(figures, indent=2))
     else:
         print('diagnosis of a %.0f s bag (%d conditions) with %d candidates (%s): %.1f s wall (target <= %.0f s), '
-              '%d model replays, %.1f ms per replay; bag load %.1f s; %d CPUs, load average %.2f' % (
+              '%d model replays, %.1f replays/s (%.1f ms each); bag load %.1f s; %d CPUs, load average %.2f' % (
                   args.duration, figures['conditions'], len(figures['candidates']), ', '.join(figures['candidates']),
-                  diagnose_s, TARGET_S, result.n_simulations, figures['time_per_replay_ms'], load_s,
+                  diagnose_s, TARGET_S, result.n_simulations, figures['replays_per_s'], figures['time_per_replay_ms'],
+                  load_s,
                   os.cpu_count(), figures['load_average']))
         print('verdict: ' + result.verdict['text'])
     return 0
