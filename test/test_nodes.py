@@ -686,7 +686,8 @@ def test_real_time_mode_paces_on_the_wall_clock_and_reports_its_lag(context, tmp
     # is the truth, and it says how many
     startup = [m.status[0] for m in running if int(status_values(m)['blocks']) <= STARTUP_BLOCKS]
     assert startup and all(st.level == DiagnosticStatus.OK for st in startup), [st.message for st in startup]
-    assert {'overruns', 'lag[s]', 'max_lag[s]', 'late_commands', 'real_time_factor[-]'} <= set(values)
+    assert {'overruns', 'lag[s]', 'max_lag[s]', 'p99_lag[s]', 'late_commands', 'real_time_factor[-]'} <= set(values)
+    assert 0.0 <= float(values['p99_lag[s]']) <= float(values['max_lag[s]'])
     assert float(values['real_time_factor[-]']) == pytest.approx(1.0, abs=0.1)
     # commands are taken after the wait for the block's window: most blocks get their own
     # command (taking them before the wait made every command one block late: 2 per block)

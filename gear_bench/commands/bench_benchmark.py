@@ -398,6 +398,11 @@ def run(args):
         print('  %-14s %6.1f %%' % (n, c))
     print('  %-14s %6.1f %% of %d00 %%' % ('total', rt['cpu_total_percent'], result['cores']))
     print('  status counters: %s' % json.dumps(rt['status_counters'], sort_keys=True))
+    plant = rt['status_counters'].get('gear_pair/status', {})
+    if plant:
+        print('  gear_pair: %s overrun(s) (%s at start-up), block lateness p99 %.1f ms, max %.1f ms' % (
+            plant.get('overruns'), plant.get('startup_overruns'), 1e3 * float(plant.get('p99_lag[s]', 'nan')),
+            1e3 * float(plant.get('max_lag[s]', 'nan'))))
     print('  dropped blocks (recorder + analyzer): %d' % rt['dropped_blocks'])
     print('  condition indicators (1 Hz updates, the analyzer\'s thread CPU time per bench time): %s %% '
           'of one core (target <= 5 %%)' % rt['indicators_cpu_percent_of_core'])

@@ -97,6 +97,8 @@ STARTUP_BLOCKS = 100
 #: real time: an overrun, or late commands on more than LATE_COMMAND_WARN_FRACTION of the blocks, in the
 #: last this-many blocks (1 s) makes the status WARN
 RECENT_BLOCKS = 100
+#: Blocks after start-up whose lateness the status's ``p99_lag[s]`` is taken over (60 s of bench time).
+LAG_HISTORY_BLOCKS = 6000
 #: a late command runs a block on the command of the block before (10 ms old): now and then it is jitter
 #: between processes (0-5 of 2000 on an idle machine), on more than a tenth of the blocks a starved node
 LATE_COMMAND_WARN_FRACTION = 0.1
@@ -183,6 +185,7 @@ class GearPairNode(BenchNode):
         self._late_events = collections.deque()   # (block, 'overrun' | 'late command') after start-up, the last RECENT_BLOCKS
         self.lag_s = 0.0
         self.max_lag_s = 0.0
+        self._block_lags = collections.deque(maxlen=LAG_HISTORY_BLOCKS)   # lateness of each block after start-up
         self.waiting_for = ''
         self.rejected_blocks = 0     # predictor: unusable measured blocks (skipped)
         self.missing_blocks = 0      # predictor: seq gaps in the measured blocks
@@ -321,6 +324,8 @@ class GearPairNode(BenchNode):
             if self.lag_s > self.block_ns * 1e-9 / speed_up:
                 self.overruns += 1
                 self._late_event(k, 'overrun')
+        if k >= STARTUP_BLOCKS:
+            self._block_lags.append(self.lag_s)
 
     def _late_event(self, k, kind):
         """Count an overrun or a late command of block ``k`` (start-up apart, see STARTUP_BLOCKS)."""
@@ -473,6 +478,7 @@ class GearPairNode(BenchNode):
                   'real_time_factor[-]': bench_s / wall if wall > 0 else 0.0,
                   'speed_up[-]': self.params.speed_up, 'overruns': self.overruns,
                   'lag[s]': self.lag_s, 'max_lag[s]': self.max_lag_s,
+                  'p99_lag[s]': float(np.percentile(self._block_lags, 99)) if self._block_lags else 0.0,
                   'late_commands': self.late_commands, 'startup_overruns': self.startup_overruns,
                   'startup_late_commands': self.startup_late_commands}
         if self.params.mode == 'predictor':
