@@ -203,7 +203,8 @@ def _te(th1, th2, w1, w2, te):
 def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref, thref0, ierr, loop, tooth_window):
     """Right-hand side of Eq. 25 (+ motor DOF) on scalars (kept in registers).
 
-    Returns (theta1'', theta2'', theta_m', theta_m'', F, k, contact state, T_in, T_out).
+    Returns (theta1'', theta2'', theta_m', theta_m'', F, k, contact state, T_in, T_out, de/dt of the flank in
+    contact (the driving flank when separated)).
     """
     rb1 = P[_RB1]
     rb2 = P[_RB2]
@@ -269,7 +270,7 @@ def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref,
         dthm = w1
         dwm = dw1
     dw2 = (rb2 * force + tf2 - tout) * P[_INV_I2]
-    return dw1, dw2, dthm, dwm, force, ktot, state, tin, tout
+    return dw1, dw2, dthm, dwm, force, ktot, state, tin, tout, ebd if state < 0.0 else edd
 
 @njit(cache=True, inline='always')
 def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, tooth_window):
@@ -304,7 +305,7 @@ def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, 
             t0 = sub * h
             hh = 0.5 * h
             # stage 1 (its derivative at the sample start also gives the outputs)
-            a1, b1, c1, d1, force, ktot, state, tin, tout = _deriv(
+            a1, b1, c1, d1, force, ktot, state, tin, tout, te_rate = _deriv(
                 th1, th2, w1, w2, thm, wm, t0, P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
             if sub == 0:
                 out[s, 0] = th1
@@ -319,17 +320,18 @@ def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, 
                 out[s, 9] = state
                 out[s, 10] = tin
                 out[s, 11] = tout
+                out[s, 12] = te_rate      # the transmission error's rate, until _sampled_acceleration
             # dtheta/dt at the stages: w, w + h/2 a1, w + h/2 a2, w + h a3
             v1, v2 = w1 + hh * a1, w2 + hh * b1
-            a2, b2, c2, d2, _, _, _, _, _ = _deriv(
+            a2, b2, c2, d2, _, _, _, _, _, _ = _deriv(
                 th1 + hh * w1, th2 + hh * w2, v1, v2, thm + hh * c1, wm + hh * d1, t0 + hh,
                 P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
             u1, u2 = w1 + hh * a2, w2 + hh * b2
-            a3, b3, c3, d3, _, _, _, _, _ = _deriv(
+            a3, b3, c3, d3, _, _, _, _, _, _ = _deriv(
                 th1 + hh * v1, th2 + hh * v2, u1, u2, thm + hh * c2, wm + hh * d2, t0 + hh,
                 P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
             x1, x2 = w1 + h * a3, w2 + h * b3
-            a4, b4, c4, d4, _, _, _, _, _ = _deriv(
+            a4, b4, c4, d4, _, _, _, _, _, _ = _deriv(
                 th1 + h * u1, th2 + h * u2, x1, x2, thm + h * c3, wm + h * d3, t0 + h,
                 P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
             th1 += h / 6.0 * (w1 + 2.0 * v1 + 2.0 * u1 + x1)
@@ -781,15 +783,10 @@ class PlantStepper:
         if not self.spec.transmission_error:
             out[:, 12], self._u_last = out[:, 6], self._v_last
             return
-        spec = self.spec
-        rate = spec.transmission_error_rate_m_s(out[:, 0], out[:, 1], out[:, 2], out[:, 3])
-        back = out[:, 9] < 0.0
-        if np.any(back):
-            rate[back] = spec.transmission_error_rate_m_s(out[back, 0], out[back, 1], out[back, 2], out[back, 3],
-                                                          'back')
+        # the kernel left de/dt of the flank in contact at each sample start in column 12
         flank = 'back' if out[-1, 9] < 0.0 else 'drive'
-        rate_end = float(spec.transmission_error_rate_m_s(self._y[0], self._y[1], self._y[2], self._y[3], flank))
-        out[:, 12], self._u_last = self._sampled_derivative(v - rate, v_end - rate_end, self._u_last)
+        rate_end = float(self.spec.transmission_error_rate_m_s(self._y[0], self._y[1], self._y[2], self._y[3], flank))
+        out[:, 12], self._u_last = self._sampled_derivative(v - out[:, 12], v_end - rate_end, self._u_last)
 
     def _sampled_derivative(self, v, v_end, v_last):
         """``(v[s+1] - v[s-1]) / 2 dt`` (one-sided at a run's first sample) and the new last value."""

@@ -36,7 +36,7 @@ __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
 
 @njit(cache=True)
 def _compiled_rhs(t, y, P, kp, ftab, te, drive, load, wref, thref0, loop, tooth_window):
-    a1, b1, c1, d1, _, _, _, _, _ = _deriv(y[0], y[1], y[2], y[3], y[4], y[5], t, P, kp, ftab,
+    a1, b1, c1, d1, _, _, _, _, _, _ = _deriv(y[0], y[1], y[2], y[3], y[4], y[5], t, P, kp, ftab,
                                            te, drive, load, wref, thref0, 0.0, loop, tooth_window)
     out = np.empty(6)
     out[0] = y[2]
