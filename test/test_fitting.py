@@ -88,3 +88,14 @@ def test_a_parameter_on_its_bound_has_no_gauss_newton_sd_and_the_others_keep_the
     assert result.values['amplitude'] == pytest.approx(5.0, abs=1e-3)
     assert result.uncertainty['amplitude'] is None
     assert 0.0 < result.uncertainty['offset'] < 0.2
+
+
+def test_a_diagnosis_reports_no_parameter_finer_than_the_models_tolerance():
+    """gear_model.analysis.diagnosis._with_form_floor: a magnitude's sd is at least the tolerance's share
+    of it, a phase's at least the tolerance in rad; a larger sd, an index's and a bound's None are kept."""
+    from gear_model.analysis.diagnosis import _with_form_floor
+    values = {'amplitude': 2.0, 'phase': 1.0, 'tooth': 23, 'depth': 4.0}
+    fitted = {'amplitude': 1e-4, 'phase': 1e-5, 'tooth': None, 'depth': 0.5}
+    out = _with_form_floor(fitted, values, TOY_FREE, 0.02)
+    assert out == {'amplitude': pytest.approx(0.04), 'phase': pytest.approx(0.02), 'tooth': None, 'depth': 0.5}
+    assert _with_form_floor(dict(fitted, amplitude=None), values, TOY_FREE, 0.02)['amplitude'] is None

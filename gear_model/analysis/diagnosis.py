@@ -765,7 +765,8 @@ class _Judge:
         fitted = _with_chain(model, chain, judged['forms'])
         return Candidate(
             kind=hypothesis.kind, name=hypothesis.name, parameters=_reported(hypothesis, own),
-            uncertainty={p.name: fit.uncertainty.get(p.name) for p in hypothesis.free}, nuisance=nuisance,
+            uncertainty=_with_form_floor(fit.uncertainty, fit.values, hypothesis.free,
+                                         problem.settings['tolerance']['dte']), nuisance=nuisance,
             nuisance_uncertainty={p.name: fit.uncertainty.get(p.name) for p in problem.nuisance},
             error_before=self.before, error_after=after,
             explained_fraction=_explained(null.evaluation.chi2, after_eval.chi2, null.evaluation.dof),
@@ -841,6 +842,27 @@ def _with_chain(model, chain, forms):
         k: {'value': v, 'determined': True, 'why': 'chosen by the diagnosis that fitted this model'}
         for k, v in chosen.items()})
     return model.with_sensors(chain.to_dict(), calibration)
+
+
+def _with_form_floor(uncertainty, values, free, tolerance):
+    """The fit's 1-sigma of each parameter with the model's relative tolerance as its floor.
+
+    The Gauss-Newton sd counts the noise only; the model's predictions are
+    known to ``tolerance`` (relative: the calibration's remaining error of
+    the DTE, at least 2 %), so a magnitude is known no better than that share
+    of itself and a phase no better than ``tolerance`` rad. Measured on
+    drawn benches at 300 and 750 rpm (2026-12-24): wheel runout e 0.8 % and a
+    tooth's stiffness loss 1.3 % off the truth were reported with sd of
+    0.2 %, 4-7 sd away. An index or a form keeps no sd; a parameter on its
+    search bound keeps None.
+    """
+    out = {}
+    for p in free:
+        sd = uncertainty.get(p.name)
+        if sd is not None and p.kind not in ('integer', 'form'):
+            sd = max(sd, tolerance if p.kind == 'phase' else tolerance * abs(values[p.name]))
+        out[p.name] = sd
+    return out
 
 
 def _eligible(delta_bic, judged):
