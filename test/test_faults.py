@@ -182,8 +182,11 @@ def test_a_sensor_stream_that_stops_for_half_a_second_is_named_stale_and_nothing
 def test_ctrl_c_while_a_node_still_imports_ends_it_cleanly_with_one_line(node):
     """SIGINT 0.3 s after the start (its modules take 2-3 s to import): exit code 0, one line, no traceback
     (what `ros2 launch` shows for every node when Ctrl-C comes in the first seconds)."""
+    # started as from a terminal: SIGINT at its default (a suite run as a background job inherits it
+    # ignored, and a node leaves an ignored SIGINT alone, gear_bench/nodes/__init__.py)
     proc = subprocess.Popen([sys.executable, '-m', 'gear_bench.nodes.' + node, '--ros-args', '-r', '__ns:=/early'],
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)

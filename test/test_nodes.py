@@ -600,7 +600,7 @@ def test_a_setpoint_set_with_ros2_param_set_stands_past_the_watchdog(context, tm
         procs.start('servo_drive', 'servo_drive', common + ['watchdog_timeout_s:=0.5'])
         procs.start('brake', 'brake', common + ['setpoint_nm:=2.0'])
         procs.start('gear_pair', 'gear_pair', common + [
-            'speed_up:=1.0', 'duration_s:=3.0', "start_subscribers:=['truth/plant=3']"])
+            'speed_up:=1.0', 'duration_s:=8.0', "start_subscribers:=['truth/plant=3']"])
         assert collector.spin_until(lambda: collector.last_seq('drive/block') >= 20, 30.0, procs)
         client = collector.node.create_client(SetParameters, 'servo_drive/set_parameters')
         assert client.wait_for_service(timeout_sec=20)
@@ -608,7 +608,9 @@ def test_a_setpoint_set_with_ros2_param_set_stands_past_the_watchdog(context, tm
         future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(name='setpoint_rpm', value=value)]))
         assert collector.spin_until(future.done, 20.0, procs) and future.result().results[0].successful
         set_at = collector.last_seq('drive/block')
-        assert collector.spin_until(lambda: collector.last_seq('drive/block') >= 290, 60.0, procs)
+        # 2.5 s on, five watchdog timeouts (the set may come late on a loaded machine: the run is 8 s)
+        assert set_at + 250 < 800, set_at
+        assert collector.spin_until(lambda: collector.last_seq('drive/block') >= set_at + 250, 60.0, procs)
     finally:
         exits = procs.stop(lambda name: os_signal.SIGTERM)
         collector.close()
@@ -617,8 +619,10 @@ def test_a_setpoint_set_with_ros2_param_set_stands_past_the_watchdog(context, tm
     assert after and all(status_values(m)['state'] != 'watchdog' for m in collector.status['drive/status'])
     assert status_values(after[-1])['setpoint_source'] == 'parameter'
     speeds = {b.seq: b.channel('motor_speed[rpm]')[0] / 5.0 for b in collector.blocks['drive/block']}
-    assert set_at + 150 < 290       # 1.5 s = three timeouts after the set, still at 200 rpm
-    assert all(v == pytest.approx(200.0, rel=0.03) for s, v in speeds.items() if s >= set_at + 150), speeds
+    # from 1.5 s (three timeouts) after the set to 2.5 s: still at 200 rpm
+    assert any(s >= set_at + 250 for s in speeds), (set_at, max(speeds))
+    assert all(v == pytest.approx(200.0, rel=0.03) for s, v in speeds.items() if set_at + 150 <= s <= set_at + 250), \
+        speeds
 
 
 # ----------------------------------------------------------------------------- parameters
