@@ -133,6 +133,18 @@ def test_find_segments_splits_at_steps_ramps_and_gaps():
     assert len(gapped) == 3 and gapped[1].start_s >= 2.5
 
 
+def test_a_speed_meter_alternating_between_two_counts_is_a_steady_condition():
+    """At 200 rpm a speed meter's window means alternate 200.8 / 199.2 rpm: a plateau, not the onset of
+    a step. (Measured on a drawn bench at 200 rpm: no condition was found before the trailing trim
+    allowed for the plateau's own scatter.)"""
+    fs = 1000.0
+    t = np.arange(int(6 * fs)) / fs
+    speed = 200.0 + 0.8 * (-1.0) ** np.floor(t / 0.05)
+    torque = np.full(t.size, 10.0)
+    segs = find_segments(t, speed, torque, torque * 37 / 21, speed * 21 / 37)
+    assert len(segs) == 1 and segs[0].stop_s - segs[0].start_s > 5.5, segs
+
+
 def test_a_record_whose_drive_train_oscillates_says_so_instead_of_record_longer():
     """A shaft resonance swinging the speed +-20 % has no steady condition; the reason given is the
     oscillation with its size, not the length of the record. A steady record gives no such reason."""

@@ -103,7 +103,8 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     0.25 N m or 5 %) form a plateau; ramps and load steps break it, so do the
     times in ``gap_times_s`` (dropped blocks). The first ``settle_s`` and
     trailing windows off the plateau's median by more than a quarter of the
-    tolerance (the next step's onset) are dropped; plateaus shorter than
+    tolerance and more than 3 robust sd of its window means (the next step's
+    onset) are dropped; plateaus shorter than
     ``min_wheel_revolutions`` or slower than 30 rpm are not conditions.
 
     Parameters
@@ -133,9 +134,10 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     starts = t[:nwin * w:w]
     gaps = np.sort(np.asarray(gap_times_s, dtype=float))
 
-    def steady(j, ref, scale):
-        return (abs(means[j, 0] - ref[0]) <= scale * max(3.0, 0.01 * abs(ref[0]))
-                and all(abs(means[j, i] - ref[i]) <= scale * max(0.25, 0.05 * abs(ref[i])) for i in (1, 2)))
+    def steady(j, ref, scale, scatter=(0.0, 0.0, 0.0)):
+        return (abs(means[j, 0] - ref[0]) <= max(scale * max(3.0, 0.01 * abs(ref[0])), scatter[0])
+                and all(abs(means[j, i] - ref[i]) <= max(scale * max(0.25, 0.05 * abs(ref[i])), scatter[i])
+                        for i in (1, 2)))
 
     runs, cur = [], [0]
     for j in range(1, nwin):
@@ -153,7 +155,10 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
         if len(body) < 2:
             continue
         ref = np.median(means[body], axis=0)
-        while len(body) > 2 and not steady(body[-1], ref, 0.25):
+        # the plateau's own scatter of window means (a speed meter's counts alternating between two
+        # values: +-0.8 rpm at 200 rpm) is no drift: 3 robust sd of it at least
+        scatter = 3.0 * 1.4826 * np.median(np.abs(means[body] - ref), axis=0)
+        while len(body) > 2 and not steady(body[-1], ref, 0.25, scatter):
             body.pop()                # the onset of the next step already drifts
         start, stop = starts[body[0]], starts[body[-1]] + w / fs
         sel = (t >= start) & (t < stop)
