@@ -94,6 +94,11 @@ def oscillation(time_s, input_speed_rpm, input_torque_nm):
                 SWING_WINDOW_S, speed_sd, speed, torque_sd, torque))
 
 
+def why_no_condition(time_s, input_speed_rpm, input_torque_nm):
+    """What to do about a record without a steady condition: its :func:`oscillation`, else record longer."""
+    return oscillation(time_s, input_speed_rpm, input_torque_nm) or 'record longer at constant speed and load'
+
+
 def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, output_speed_rpm,
                   min_wheel_revolutions=3.0, settle_s=0.3, window_s=0.05, gap_times_s=()):
     """Steady plateaus of measured speed and torques.
@@ -307,9 +312,8 @@ class Measurement:
         m.segments = find_segments(m.time_s, m.input_speed_rpm, m.input_torque_nm, m.output_torque_nm,
                                    m.output_speed_rpm, gap_times_s=gap_times, **segment_options)
         if not m.segments:
-            m.warnings.append('no steady operating condition of >= 3 wheel revolutions found: ' + (
-                oscillation(m.time_s, m.input_speed_rpm, m.input_torque_nm)
-                or 'record longer at constant speed and load'))
+            m.warnings.append('no steady operating condition of >= 3 wheel revolutions found: '
+                              + why_no_condition(m.time_s, m.input_speed_rpm, m.input_torque_nm))
         return m
 
     def accel_saturation(self, segment):

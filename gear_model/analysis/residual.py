@@ -57,7 +57,7 @@ from scipy.optimize import minimize_scalar
 
 from gear_model.physics.geometry import GearGeometry
 from gear_model.physics.parameters import ParameterError
-from gear_model.analysis.measurement import SATURATION_LIMIT, oscillation
+from gear_model.analysis.measurement import SATURATION_LIMIT, why_no_condition
 from gear_model.analysis.replay import replay
 from gear_model.analysis.signature import (BLOCKS, integration_floor, measured_signature, model_signature, noise_floor,
                                            quantization_floor)
@@ -425,9 +425,9 @@ class Comparison:
     def __init__(self, measurement, model, chain, tolerance, accel_gain_sd, torque_covariance=None,
                  window_wheel_revolutions=6, discrepancy=None):
         if not measurement.segments:
-            why = oscillation(measurement.time_s, measurement.input_speed_rpm, measurement.input_torque_nm)
             raise ParameterError('bag segments', 0, 'at least one steady operating condition of >= 3 wheel '
-                                 'revolutions (%s)' % (why or 'record longer at constant speed and load'))
+                                 'revolutions (%s)' % why_no_condition(measurement.time_s, measurement.input_speed_rpm,
+                                                                       measurement.input_torque_nm))
         self.measurement = measurement
         self.model = model
         self.chain = chain
@@ -507,10 +507,7 @@ class Comparison:
                     replays[seg] = self._replay(model, chain, seg)
                 other._all_targets[span].append(replace(target, noise=self._variance(replays[seg], seg, within,
                                                                                      *floors)))
-        full = self.residuals['full']
-        other.residuals = other._residuals(full.tolerance, full.accel_gain_sd, full.discrepancy)
-        other.targets = {span: other.residuals[span].targets for span in other.residuals}
-        return other
+        return other.with_floor()
 
     def _residuals(self, tolerance, accel_gain_sd, discrepancy):
         out = {}

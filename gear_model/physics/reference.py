@@ -37,7 +37,7 @@ __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
 @njit(cache=True)
 def _compiled_rhs(t, y, P, kp, ftab, te, drive, load, wref, thref0, loop, tooth_window):
     a1, b1, c1, d1, _, _, _, _, _, _ = _deriv(y[0], y[1], y[2], y[3], y[4], y[5], t, P, kp, ftab,
-                                           te, drive, load, wref, thref0, 0.0, loop, tooth_window)
+                                              te, drive, load, wref, thref0, 0.0, loop, tooth_window)
     out = np.empty(6)
     out[0] = y[2]
     out[1] = y[3]
@@ -60,11 +60,11 @@ class CompiledRHS:
         self.packed = pack_spec(spec, speed_loop_bandwidth_hz)
         self.args = (drive_torque_nm, load_torque_nm,
                      0.0 if speed_reference_rad_s is None else speed_reference_rad_s,
-                     reference_angle0_rad, speed_reference_rad_s is not None)
+                     reference_angle0_rad, speed_reference_rad_s is not None, kernel_window(self.packed[0]))
 
     def __call__(self, t, y):
         P, kp, ftab, te = self.packed
-        return _compiled_rhs(t, y, P, kp, ftab, te, *self.args, kernel_window(P))
+        return _compiled_rhs(t, y, P, kp, ftab, te, *self.args)
 
 
 class ReferenceRHS:
