@@ -156,6 +156,10 @@ def test_a_record_whose_drive_train_oscillates_says_so_instead_of_record_longer(
     swing = np.sin(2 * np.pi * 525.0 * t)
     words = oscillation(t, 750.0 + 150.0 * swing, 8.0 + 50.0 * swing)
     assert 'oscillates' in words and '+-106 rpm' in words and 'about 750 rpm' in words and '+-35.4 N m' in words
+    # 520 Hz: whole cycles in every 0.05 s window, so the window means are steady: still no condition
+    swing = np.sin(2 * np.pi * 520.0 * t)
+    speed, torque = 750.0 + 150.0 * swing, 8.0 + 50.0 * swing
+    assert find_segments(t, speed, torque, torque * 37 / 21, speed * 21 / 37) == []
 
 
 def test_compare_without_a_condition_says_so(null_bag, model):

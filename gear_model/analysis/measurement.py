@@ -110,7 +110,8 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     trailing windows off the plateau's median by more than a quarter of the
     tolerance and more than 3 robust sd of its window means (the next step's
     onset) are dropped; plateaus shorter than
-    ``min_wheel_revolutions`` or slower than 30 rpm are not conditions.
+    ``min_wheel_revolutions``, slower than 30 rpm or whose drive train
+    oscillates (:func:`oscillation`) are not conditions.
 
     Parameters
     ----------
@@ -170,6 +171,8 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
         speed, tin, tout, wheel_rpm = (c[sel].mean() for c in cols)
         if speed < 30.0 or (stop - start) * wheel_rpm / 60.0 < min_wheel_revolutions:
             continue
+        if oscillation(t[sel], cols[0][sel], cols[1][sel]):
+            continue                  # window means of a drive train in resonance can look steady: not a condition
         out.append(Segment(float(start), float(stop), float(speed), float(tin), float(tout)))
     return out
 
