@@ -25,8 +25,8 @@ import threading
 import time
 
 import yaml
-from rclpy.parameter import Parameter
 from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray
 
 import gear_bench
@@ -122,12 +122,18 @@ def parse_speed_up(value):
     return x
 
 
-def start_gates(nodes, recorder=False, with_truth=False, predictor=False):
+def start_gates(nodes, recorder=False, with_truth=False, predictor=False, clock_subscribers=0):
     """gear_pair's ``start_subscribers`` for a suite of ``nodes``: every block node on truth/plant
     (and the recorder with truth), the recorder on gear_pair/status, and the analyzer (plus the
     recorder, and the predictor on daq/torque) on the sensor topics, so that no consumer of the
-    measured blocks misses block 0 (a lockstep run must not depend on start-up timing)."""
+    measured blocks misses block 0 (a lockstep run must not depend on start-up timing).
+
+    In lockstep, ``clock_subscribers`` is every process on bench time (gear_pair's own time source
+    and the launcher's sequencer among them): ``/clock`` waits for them all, or the sequencer's
+    setpoints start whenever its discovery of gear_pair happens to end (a loaded machine: 1.35 s
+    of bench time late, and the pinion still below its speed at the end of a 2.5 s run)."""
     gates = ['truth/plant=%d' % (with_truth + sum(n in BLOCK_TOPICS for n in nodes))]
+    gates += ['/clock=%d' % clock_subscribers] if clock_subscribers else []
     gates += ['gear_pair/status=1'] if recorder else []
     if 'analyzer' in nodes:
         for node in ('encoders', 'accelerometer', 'torque_meters'):
@@ -152,20 +158,30 @@ def _die_with_parent():
 
 
 class Sequencer:
-    """rclpy node (own context, own thread) following bench time through the scenario."""
+    """rclpy node (own context, own thread) following bench time through the scenario.
+
+    Real time: a wall-time timer every ``period_s``, bench time from the first drive block's
+    label. Lockstep: each ``/clock`` message, publishing once ``period_s`` of bench time has
+    passed since the last setpoint. A sim-time timer fires once however many periods it missed:
+    with the plant as fast as possible on a loaded machine it gave 6-9 setpoints in 2.5 s of bench
+    time, and the drive's 1 s setpoint watchdog ramped the pinion down (430 rpm for 600).
+    """
 
     def __init__(self, namespace, scenario, duration_s, lockstep, publish_setpoints, block_period_ns,
                  period_s=0.1, predictor_namespace=None, follow_program=True):
         self.scenario, self.duration_s, self.lockstep = scenario, duration_s, lockstep
         self.follow_program = follow_program
+        self.period_s = period_s
         self.done = threading.Event()
         self.predictor_status = {}      # key -> value of the predictor's newest gear_pair/status
         self.bench_time_s = None
         self.step = None
-        self.publisher_counts = {}      # identity topic -> publishers seen at the last tick
+        self.publisher_counts = {}      # identity topic -> publishers seen at the last count
         self._block_period_ns = block_period_ns
         self._plant_start_ns = None
-        self._side = SideNode('sequencer', namespace, parameter_overrides=[Parameter('use_sim_time', value=lockstep)])
+        self._next_setpoint_s = 0.0     # lockstep: bench time of the next setpoint [s]
+        # its timer on wall time in both modes (publisher counts; real time: the setpoints)
+        self._side = SideNode('sequencer', namespace)
         self.node = self._side.node      # EventsExecutor: it takes every /clock, the cheap executor
         self._pubs = None
         if publish_setpoints:
@@ -173,10 +189,12 @@ class Sequencer:
         # real time: bench time from the first drive block's label (then unsubscribed); lockstep: /clock
         self._block_sub = None if lockstep else self.node.create_subscription(
             Float64MultiArray, 'drive/block', self._on_block, BLOCK_QOS)
+        if lockstep:
+            self.node.create_subscription(Clock, '/clock', self._on_clock, DEFAULT_QOS)
         if predictor_namespace:
             self.node.create_subscription(DiagnosticArray, predictor_namespace + '/gear_pair/status',
                                           self._on_predictor_status, DEFAULT_QOS)
-        self.node.create_timer(period_s, self._tick)
+        self.node.create_timer(period_s, self._on_timer)
         self._side.start()
 
     def _on_block(self, msg):
@@ -192,20 +210,38 @@ class Sequencer:
         ns = self.node.get_namespace().rstrip('/')
         return {t: self.node.count_publishers(ns + '/' + t) for t, _ in BENCH_IDENTITY_TOPICS}
 
-    def _tick(self):
+    def start_program(self):
+        """Publish the setpoints of bench time 0 before block 0 (the plant is not started yet), so
+        that the drive and the brake have them from the first block. Left to the first ``/clock``,
+        they came 0.5-0.7 s of bench time late at full speed-up: the first publish and log of the
+        sequencer took 0.14 s of wall time while the plant ran on."""
+        self._next_setpoint_s = self.period_s
+        self._follow(0.0)
+
+    def setpoint_subscribers(self):
+        """Subscriptions matched with each setpoint publisher (drive, brake); () without them."""
+        return () if self._pubs is None else tuple(pub.get_subscription_count() for pub in self._pubs)
+
+    def _on_clock(self, msg):
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        if t >= self._next_setpoint_s:
+            self._next_setpoint_s = t + self.period_s - 1e-9
+            self._follow(t)
+        self._reached(t)
+
+    def _on_timer(self):
         self.publisher_counts = self.count_publishers()
-        if self.lockstep:
-            t = self.node.get_clock().now().nanoseconds * 1e-9
-            if t == 0.0:
-                return
-        elif self._plant_start_ns is None:
+        if self.lockstep or self._plant_start_ns is None:
             return
-        else:
-            if self._block_sub is not None:     # the start is known: stop taking 100 blocks/s
-                self.node.destroy_subscription(self._block_sub)
-                self._block_sub = None
-            t = (time.time_ns() - self._plant_start_ns) * 1e-9
-        self.bench_time_s = t
+        if self._block_sub is not None:     # the start is known: stop taking 100 blocks/s
+            self.node.destroy_subscription(self._block_sub)
+            self._block_sub = None
+        t = (time.time_ns() - self._plant_start_ns) * 1e-9
+        self._follow(t)
+        self._reached(t)
+
+    def _follow(self, t):
+        """The program at bench time ``t`` [s]: log a new step, publish the setpoints."""
         op = self.scenario.setpoint_at(t) if self.follow_program else None
         if self.follow_program and op is not self.step:
             self.step = op
@@ -217,6 +253,9 @@ class Sequencer:
                                                        op.input_torque_nm * self.scenario.gear_ratio)
             self._pubs[0].publish(Float64(data=float(rpm)))
             self._pubs[1].publish(Float64(data=float(load)))
+
+    def _reached(self, t):
+        self.bench_time_s = t
         if self.duration_s is not None and t >= self.duration_s:
             self.done.set()
 
@@ -337,8 +376,9 @@ class Bench:
                 p['speed_up'] = self.speed_up
             if self.duration_s != float('inf'):
                 p['duration_s'] = float(self.duration_s)
+            on_bench_time = len(self.nodes) + bool(self.record) + bool(self.predictor) + len(self.viewers) + 1
             p['start_subscribers'] = start_gates(self.nodes, bool(self.record), self.with_truth,
-                                                 bool(self.predictor))
+                                                 bool(self.predictor), on_bench_time if self.lockstep else 0)
         if node in PROGRAM_NODES and (node == 'gear_pair' or self.setpoints == 'program'):
             p['scenario'] = self.scenario_path
         if node == 'recorder':
@@ -420,15 +460,27 @@ class Bench:
                     want |= {self.namespace.rstrip('/') + '/' + t for t in SETPOINT_TOPICS}
                 self._wait_until(lambda: want <= set(recording.read_sidecar(self.record).get('topics') or {}),
                                  'recorder subscribed to ' + ', '.join(sorted(want)))
+            if self.setpoints == 'topic':
+                self._wait_until(self._setpoints_matched, 'the setpoint topics (%s) matched with the drive, '
+                                 'the brake and the recorder' % ', '.join(SETPOINT_TOPICS))
             if self.predictor:   # its daq/torque subscription must be matched before block 0
                 self._wait_until(lambda: int(self.sequencer.predictor_status.get('measured_publishers', 0)) >= 1,
                                  'predictor matched with %s/daq/torque' % self.namespace.rstrip('/'))
+            if self.setpoints != 'external':
+                self.sequencer.start_program()
             if 'gear_pair' in self.nodes:
                 self._spawn('gear_pair')
         except BaseException:
             self.stop()
             raise
         return self
+
+    def _setpoints_matched(self):
+        """True once the sequencer's setpoint publishers have matched the drive's and the brake's
+        subscriptions (and the recorder's): a volatile setpoint sent before the match is lost (on a
+        loaded machine the drive got its first one 1.3 s of bench time late)."""
+        want = [int(node in self.nodes) + bool(self.record) for node in ('servo_drive', 'brake')]
+        return all(have >= n for have, n in zip(self.sequencer.setpoint_subscribers(), want))
 
     def _second_bench(self, counts, own):
         """BenchError text if ``counts`` shows publishers beyond this bench's ``own`` ones, else None."""

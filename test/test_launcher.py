@@ -45,9 +45,11 @@ def test_commands_carry_params_file_namespace_and_run_overrides(tmp_path):
     assert gp[gp.index('--params-file') + 1] == os.path.join(REPO, 'config', 'bench.yaml')
     for arg in ('__ns:=/rig', 'use_sim_time:=true', 'speed_up:=0.0', 'duration_s:=2.0',
                 'scenario:=' + os.path.join(REPO, 'config', 'scenarios', 'paper.yaml'),
-                "start_subscribers:=['truth/plant=6','gear_pair/status=1','daq/encoders=2',"
+                # /clock: the 7 suite nodes, the recorder and the launcher's sequencer on bench time
+                "start_subscribers:=['truth/plant=6','/clock=9','gear_pair/status=1','daq/encoders=2',"
                 "'daq/accel=2','daq/torque=2']"):
         assert arg in gp, arg
+    assert not any('/clock=' in a for a in Bench(record='b').command('gear_pair'))    # real time
     rec = bench.command('recorder')
     assert 'bag_path:=%s' % (tmp_path / 'bag') in rec and 'record_truth:=true' in rec
     assert 'scenario:=' + bench.scenario_path in bench.command('servo_drive')
@@ -130,19 +132,26 @@ def test_bench_lockstep_topic_setpoints_clean_stop_and_every_block_recorded(tmp_
     assert {'/bench/' + t for t in launcher.MEASURED_TOPICS['analyzer']} <= set(counts)   # subscribed
     assert not any(c['truth'] for c in counts.values())
     assert bench.recording_problems() == []
-    # every 0.1 s of bench time = 25, but a sim-time timer that misses periods fires once: at full
-    # speed-up with /clock in 50 ms steps about every 0.2 s (12 measured); the watchdog is 1 s
-    assert counts['/bench/drive/setpoint_rpm']['received'] >= 10
-    assert counts['/bench/brake/setpoint_nm']['received'] >= 10
+    # one for bench time 0 before block 0, then one per 0.1 s of /clock: 26 (measured also with two
+    # busy loops on the 2 cores); a /clock the sequencer takes late may be dropped (keep-last 10)
+    assert counts['/bench/drive/setpoint_rpm']['received'] >= 20
+    assert counts['/bench/brake/setpoint_nm']['received'] >= 20
     data = read_bag(bag)
     # the sensor nodes' parameters, latched, are in the bag: the bench's own measurement chain
     assert counts['/bench/daq/sensor_parameters']['received'] == 3
     assert set(data.sensor_parameters) == {'encoders', 'torque_meters', 'accelerometer'}
     assert data.sensor_parameters['accelerometer']['loa_path_gain'] == 0.1        # config/bench.yaml
     enc = data.topics['/bench/daq/encoders']
-    last = enc.time_ns >= enc.time_ns[-1] - 300_000_000
-    rpm = np.polyfit(enc.time_ns[last] * 1e-9, enc.channel('pinion_angle')[last], 1)[0] * 60 / (2 * np.pi)
-    assert abs(rpm - 600.0) < 15.0, rpm
+
+    def mean_rpm(start_s, end_s):
+        t_s = (enc.time_ns - enc.time_ns[0]) * 1e-9
+        span = (t_s >= start_s) & (t_s < end_s)
+        return np.polyfit(t_s[span], enc.channel('pinion_angle')[span], 1)[0] * 60 / (2 * np.pi)
+    # the drive has its setpoint from block 0: the 600 rpm/s ramp from 0.02 s (the PLC's I/O delay)
+    # gives 63 rpm over the first 0.25 s (8 rpm had it come 0.1 s late; 0 in CI on 2026-12-24, when
+    # the sequencer's first setpoint came at 1.35 s of bench time)
+    assert 40.0 < mean_rpm(0.0, 0.25) < 90.0
+    assert abs(mean_rpm(2.2, 2.5) - 600.0) < 15.0
 
 
 def test_recording_problems_name_gaps_and_a_late_first_block(tmp_path):

@@ -15,6 +15,7 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
+from processes import stop
 from test_nodes import EXIT_PARAMETER_ERROR, exited_cleanly
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -77,21 +78,23 @@ def test_setup_cfg_puts_colcon_scripts_in_lib_package():
 
 
 def test_ros2_run_executables_for_every_node_start_and_validate_parameters():
-    """Each <prefix>/lib/gear_bench/<node> runs its node: an unknown parameter exits 2 naming it."""
+    """Each <prefix>/lib/gear_bench/<node> runs its node: an unknown parameter exits 2 naming it.
+
+    One node at a time (test_nodes starts eight at once with refused parameters): in the CI run of
+    2026-12-24 an analyzer started here together with the nine others did not end in 90 s, and
+    its stacks were not taken. A node that hangs now fails the test with every thread's stack."""
     assert set(NODES) >= {'servo_drive', 'brake', 'gear_pair', 'encoders', 'torque_meters', 'accelerometer',
                           'analyzer', 'recorder'}
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     env.pop('PYTHONPATH', None)   # the installed package, not the source tree
-    procs = {}
     for node in NODES:
         exe = os.path.join(PREFIX, 'lib', 'gear_bench', node)
         assert os.path.isfile(exe) and os.access(exe, os.X_OK), '%s missing or not executable' % exe
-        procs[node] = subprocess.Popen([exe, '--ros-args', '-p', 'no_such_parameter_m:=1.0'], env=env,
-                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd='/')
-    for node, proc in procs.items():
-        out, err = proc.communicate(timeout=90)
-        assert exited_cleanly(node, proc.returncode, err, EXIT_PARAMETER_ERROR), '%s: exit %s\n%s%s' % (
-            node, proc.returncode, out, err)
+        proc = subprocess.Popen([exe, '--ros-args', '-p', 'no_such_parameter_m:=1.0'], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd='/')
+        code, out, err = stop(proc, None, timeout_s=60.0)
+        assert code != 'hung', '%s still running 60 s after its start; its stacks:\n%s' % (node, err[-6000:])
+        assert exited_cleanly(node, code, err, EXIT_PARAMETER_ERROR), '%s: exit %s\n%s%s' % (node, code, out, err)
         assert 'no_such_parameter_m' in err, (node, err)
 
 
