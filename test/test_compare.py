@@ -156,6 +156,8 @@ def test_a_record_whose_drive_train_oscillates_says_so_instead_of_record_longer(
     swing = np.sin(2 * np.pi * 525.0 * t)
     words = oscillation(t, 750.0 + 150.0 * swing, 8.0 + 50.0 * swing)
     assert 'oscillates' in words and '+-106 rpm' in words and 'about 750 rpm' in words and '+-35.4 N m' in words
+    # 525 Hz at 12.5 Hz of pinion: 42 pinion orders, twice the mesh order of 21 teeth
+    assert 'at 525 Hz (42.00 pinion orders)' in words and 'input_shaft_compliance' in words
     # 520 Hz: whole cycles in every 0.05 s window, so the window means are steady: still no condition
     swing = np.sin(2 * np.pi * 520.0 * t)
     speed, torque = 750.0 + 150.0 * swing, 8.0 + 50.0 * swing

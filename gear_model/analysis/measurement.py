@@ -72,7 +72,8 @@ SWING_WINDOW_S = 0.05
 def oscillation(time_s, input_speed_rpm, input_torque_nm):
     """Why no condition is steady, when the drive train oscillates: the speed swinging by more than
     ``SWING_SHARE`` of its mean within ``SWING_WINDOW_S`` windows (median over the second half of
-    the record), in words; '' otherwise."""
+    the record), in words with the input torque's strongest frequency, also in pinion orders (on a
+    mesh harmonic: an input-shaft mode the mesh excites); '' otherwise."""
     t = np.asarray(time_s, dtype=float)
     half = t >= t[0] + 0.5 * (t[-1] - t[0])
     w = max(2, int(round(SWING_WINDOW_S / np.median(np.diff(t)))))
@@ -88,10 +89,16 @@ def oscillation(time_s, input_speed_rpm, input_torque_nm):
     torque_sd, torque = swing(input_torque_nm)
     if not speed_sd > SWING_SHARE * abs(speed):
         return ''
-    return ('the drive train oscillates: within %.2f s the input speed swings +-%.0f rpm (sd) about %.0f rpm and '
-            'the input torque +-%.1f N m about %.1f N m (a shaft resonance excited by the mesh, or an unstable '
-            'speed loop); record at another speed, or damp or retune the drive' % (
-                SWING_WINDOW_S, speed_sd, speed, torque_sd, torque))
+    torque_half = np.asarray(input_torque_nm, dtype=float)[half]
+    spectrum = np.abs(np.fft.rfft((torque_half - torque_half.mean()) * np.hanning(torque_half.size)))
+    freq_hz = np.fft.rfftfreq(torque_half.size, float(np.median(np.diff(t))))
+    peak_hz = float(freq_hz[np.argmax(np.where(freq_hz > 1.0, spectrum, 0.0))])
+    return ('the drive train oscillates at %.0f Hz (%.2f pinion orders): within %.2f s the input speed swings '
+            '+-%.0f rpm (sd) about %.0f rpm and the input torque +-%.1f N m about %.1f N m (on a whole '
+            'multiple of the pinion\'s teeth in pinion orders: a shaft mode the mesh excites, e.g. an input-shaft '
+            'mode, the catalogue\'s input_shaft_compliance; elsewhere: a self-excited oscillation, e.g. an unstable '
+            'speed loop); record at another speed, or damp or retune the drive' % (peak_hz, peak_hz / max(abs(speed) / 60.0, 1e-9), SWING_WINDOW_S,
+                                            speed_sd, speed, torque_sd, torque))
 
 
 def why_no_condition(time_s, input_speed_rpm, input_torque_nm):
