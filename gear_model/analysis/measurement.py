@@ -93,12 +93,13 @@ def oscillation(time_s, input_speed_rpm, input_torque_nm):
     spectrum = np.abs(np.fft.rfft((torque_half - torque_half.mean()) * np.hanning(torque_half.size)))
     freq_hz = np.fft.rfftfreq(torque_half.size, float(np.median(np.diff(t))))
     peak_hz = float(freq_hz[np.argmax(np.where(freq_hz > 1.0, spectrum, 0.0))])
+    pinion_orders = peak_hz / max(abs(speed) / 60.0, 1e-9)
     return ('the drive train oscillates at %.0f Hz (%.2f pinion orders): within %.2f s the input speed swings '
             '+-%.0f rpm (sd) about %.0f rpm and the input torque +-%.1f N m about %.1f N m (on a whole '
             'multiple of the pinion\'s teeth in pinion orders: a shaft mode the mesh excites, e.g. an input-shaft '
             'mode, the catalogue\'s input_shaft_compliance; elsewhere: a self-excited oscillation, e.g. an unstable '
-            'speed loop); record at another speed, or damp or retune the drive' % (peak_hz, peak_hz / max(abs(speed) / 60.0, 1e-9), SWING_WINDOW_S,
-                                            speed_sd, speed, torque_sd, torque))
+            'speed loop); record at another speed, or damp or retune the drive' % (
+                peak_hz, pinion_orders, SWING_WINDOW_S, speed_sd, speed, torque_sd, torque))
 
 
 def why_no_condition(time_s, input_speed_rpm, input_torque_nm):
