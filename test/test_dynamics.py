@@ -110,15 +110,59 @@ def test_substeps_follow_the_mesh_natural_frequency(paper):
         assert n == 1 or omega / rate / (n - 1) > 0.3     # and the fewest such steps
 
 
-def test_stepper_in_500_sample_blocks_equals_one_batch(paper):
-    one = PlantStepper(paper, 50_000, 5.0, 600)
-    blocks = PlantStepper(paper, 50_000, 5.0, 600)
+@pytest.mark.parametrize('effect', [None, 'pinion_runout', 'profile_error'])
+def test_stepper_in_500_sample_blocks_equals_one_batch(paper, effect):
+    """Blocks of 500 samples give the batch's samples bit for bit, also with a transmission error,
+    whose sines and cosines the kernel rotates on between calls (``PlantStepper._trig``)."""
+    model = paper if effect is None else paper.with_effect(effect)
+    one = PlantStepper(model, 50_000, 5.0, 600)
+    blocks = PlantStepper(model, 50_000, 5.0, 600)
     load = 5.0 * 37 / 21
     full = one.advance(2000, 5.0, load)
-    parts = np.vstack([blocks.advance(500, 5.0, load) for _ in range(4)])
+    parts = np.vstack([blocks.advance(n, 5.0, load) for n in (500, 37, 463, 1000)])
     assert np.array_equal(full, parts)
     assert blocks.time_s == pytest.approx(2000 / 50_000)
     assert full.shape == (2000, len(CHANNELS))
+
+
+def test_rotated_sines_and_cosines_match_math_within_rounding():
+    """The kernel's rotation by a small angle (each Taylor tier, and sin and cos beyond them) is the
+    rotation with math's sin and cos of the angle to within 3e-16, also at a large angle (where
+    math.sin(x + d) itself is off by the rounding of x + d)."""
+    from gear_model.physics.dynamics import ROTATION_MAX_RAD, SMALL_ROTATION_RAD, _rotated
+    for x in (0.3, -2.0, 1234.5678):
+        s0, c0 = math.sin(x), math.cos(x)
+        for d in (0.0, 1e-9, -3e-5, SMALL_ROTATION_RAD, 2e-3, -0.05, ROTATION_MAX_RAD, 0.7):
+            s, c = _rotated(s0, c0, x, d)
+            if abs(d) > ROTATION_MAX_RAD:
+                want = math.sin(x + d), math.cos(x + d)
+            else:
+                want = s0 * math.cos(d) + c0 * math.sin(d), c0 * math.cos(d) - s0 * math.sin(d)
+            assert abs(s - want[0]) < 3e-16 and abs(c - want[1]) < 3e-16, (x, d)
+
+
+def test_transmission_error_angles_rotated_on_stay_at_rounding():
+    """Rotated on step by step for TE_EXACT_EVERY_STEPS steps of 600 rpm, the cached sines and cosines
+    of a shaft-order group and of a mesh-order group are still math's of the cached angle within
+    1e-15; the midpoint and end columns are those of the step's predicted angles (within the
+    rounding of those angles)."""
+    from gear_model.physics.dynamics import TE_EXACT_EVERY_STEPS, _te_angles
+    te = np.zeros((2, 11))
+    te[0, 1], te[0, 10] = 1.0, 1.0                   # shaft order 1 of the pinion
+    te[1, 0], te[1, 1], te[1, 10] = 1.0, 37.0, 1.0   # order 37 of the wheel (its mesh order)
+    trig = np.zeros((2, 9))
+    th1, w1, w2, hh = 100.0, 62.83, 62.83 * 21 / 37, 1e-5
+    _te_angles(th1, 0.4, w1, w2, hh, te, trig, True)
+    for _ in range(TE_EXACT_EVERY_STEPS):
+        th1 += 2 * hh * w1 * 1.0003
+        _te_angles(th1, 0.4 + th1 * 21 / 37, w1, w2, hh, te, trig, False)
+    for n, angle, speed in ((0, th1, w1), (1, 37.0 * (0.4 + th1 * 21 / 37), 37.0 * w2)):
+        assert trig[n, 0] == angle
+        for col, steps in ((0, 0.0), (3, 1.0), (6, 2.0)):
+            exact = trig[n, 0] + steps * hh * speed
+            tol = 1e-15 + 2 * np.spacing(exact)
+            assert trig[n, col] == pytest.approx(exact, abs=tol)
+            assert abs(trig[n, col + 1] - math.sin(exact)) < tol and abs(trig[n, col + 2] - math.cos(exact)) < tol
 
 
 _CACHE_PROBE = """
@@ -127,14 +171,15 @@ from gear_model.physics import dynamics
 from gear_model.physics.model import GearPairModel
 from gear_model.analysis.compare import default_model_path
 model = GearPairModel.from_yaml(default_model_path())
-for m in (model, model.with_effect('tooth_defect', wheel_tooth=3, stiffness_loss=0.3, loss_zone=1)):
+window = model.with_effect('tooth_defect', wheel_tooth=3, stiffness_loss=0.3, loss_zone=1)
+for m in (model, window, model.with_effect('sliding_friction'), window.with_effect('sliding_friction')):
     dynamics.PlantStepper(m).warm_up()
 print(json.dumps({f.__name__: [len(f.stats.cache_hits), len(f.stats.cache_misses)]
                   for f in dynamics._ADVANCE.values()}))
 """
 
 
-def test_a_new_process_loads_both_kernel_builds_from_numbas_cache():
+def test_a_new_process_loads_every_kernel_build_from_numbas_cache():
     """Each kernel build is compiled once and cached: a second process loads it (a cache hit, no
     miss), so a command or a node does not spend seconds compiling before its first sample."""
     import json
@@ -145,7 +190,9 @@ def test_a_new_process_loads_both_kernel_builds_from_numbas_cache():
     runs = [subprocess.run([sys.executable, '-c', _CACHE_PROBE], cwd=repo, capture_output=True, text=True,
                            check=True) for _ in range(2)]
     stats = json.loads(runs[1].stdout)
-    assert stats == {'_advance_whole_engagement': [1, 0], '_advance_tooth_window': [1, 0]}, stats
+    assert stats == {name: [1, 0] for name in ('_advance_whole_engagement', '_advance_tooth_window',
+                                               '_advance_whole_engagement_friction',
+                                               '_advance_tooth_window_friction')}, stats
 
 
 def test_warm_up_leaves_the_state_alone(paper):

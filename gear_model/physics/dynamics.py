@@ -101,9 +101,19 @@ DEFAULT_SPEED_LOOP_BANDWIDTH_HZ = 20.0
 
 
 @njit(cache=True, inline='always')
-def _stiffness(th1, w1, w2, P, kp, ftab, tooth_window):
+def _tanh(x):
+    """tanh(x) as (1 - e) / (1 + e), e = exp(-2|x|): within 3e-16 of math.tanh, at half its latency
+    (one exp; measured 16 against 32 ns in a dependent chain)."""
+    e = math.exp(-2.0 * abs(x))
+    t = (1.0 - e) / (1.0 + e)
+    return t if x >= 0.0 else -t
+
+
+@njit(cache=True, inline='always')
+def _stiffness(th1, w1, w2, P, kp, ftab, tooth_window, friction):
     """Total mesh stiffness and friction moment sums at pinion angle th1 (``tooth_window``: the tooth
-    factor acts over a window of the engagement, ramped at its inner edges)."""
+    factor acts over a window of the engagement, ramped at its inner edges; ``friction``: the sums of
+    the friction moments, else zero)."""
     pitch = P[_PITCH]
     u = (th1 - P[_START]) * P[_INV_PITCH]
     jf = math.floor(u)
@@ -140,23 +150,94 @@ def _stiffness(th1, w1, w2, P, kp, ftab, tooth_window):
                 f = 1.0 - (1.0 - f) * w
             k *= f
         ktot += k
-        if P[_MU] > 0.0:
+        if friction:
             l1 = P[_L0] + P[_RB1] * phi
             l2 = P[_LOA] - l1
             # Coulomb's sgn(v_s), regularised over FRICTION_REGULARISATION_M_S (a step within one
             # RK4 step would leave a sampling-grid artefact at non-mesh orders)
-            sg = math.tanh((w1 * l1 - w2 * l2) * P[_INV_VREG])
+            sg = _tanh((w1 * l1 - w2 * l2) * P[_INV_VREG])
             a1 += sg * k * l1
             a2 += sg * k * l2
     return ktot, a1, a2
 
 
+#: Largest |angle| a transmission-error group is rotated by (Taylor series of sin and cos to degree
+#: 10: error below 1e-18 here); a larger one takes sin and cos anew.
+ROTATION_MAX_RAD = 0.1
+#: Below this |angle| the rotation's series stops at degree 4 (remainder below 1e-17).
+SMALL_ROTATION_RAD = 1e-3
+#: RK4 steps between exact sines and cosines of the transmission error's angles; in between they are
+#: rotated on by each step's angle increment (a rounding error of ~1e-16 per step, bounded so).
+TE_EXACT_EVERY_STEPS = 64
+#: Columns of the TE angle cache per group: (angle, sin, cos) at an RK4 step's start, at its midpoint
+#: and at its end as the start's speeds predict (the stages rotate on from these by a small angle).
+_TRIG_START, _TRIG_MID, _TRIG_END, _TRIG_NCOL = 0, 3, 6, 9
+# Taylor coefficients of sin and cos (multiplications: a division's latency would cost more than sin)
+_S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
+_C2, _C4, _C6, _C8, _C10 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0
+
+
 @njit(cache=True, inline='always')
-def _te(th1, th2, w1, w2, te):
+def _rotated(s0, c0, x0, d):
+    """(sin, cos) of ``x0 + d`` from ``s0, c0`` = sin, cos of ``x0``: the rotation by d as a Taylor
+    series (degree 4 below SMALL_ROTATION_RAD, 10 up to ROTATION_MAX_RAD), sin and cos of x0 + d beyond."""
+    if d == 0.0:
+        return s0, c0
+    d2 = d * d
+    if abs(d) <= SMALL_ROTATION_RAD:
+        sd = d * (1.0 + d2 * _S3)
+        cd = 1.0 + d2 * (_C2 + d2 * _C4)
+    elif abs(d) <= ROTATION_MAX_RAD:
+        sd = d * (1.0 + d2 * (_S3 + d2 * (_S5 + d2 * (_S7 + d2 * _S9))))
+        cd = 1.0 + d2 * (_C2 + d2 * (_C4 + d2 * (_C6 + d2 * (_C8 + d2 * _C10))))
+    else:
+        return math.sin(x0 + d), math.cos(x0 + d)
+    return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+
+
+@njit(cache=True, inline='always')
+def _te_angles(th1, th2, w1, w2, hh, te, trig, exact):
+    """Each TE group's base angle x and its sine and cosine at an RK4 step's start (th1, th2), and at
+    x + d and x + 2 d, d = base * hh * speed (the midpoint and the end as the start's speeds
+    predict), into ``trig`` (columns _TRIG_START, _TRIG_MID, _TRIG_END) on a group's first row (rows
+    grouped by base angle, pack_spec). ``exact``: sin and cos anew, else rotated on from the last
+    step's start. The stages rotate on from these by small angles only (:func:`_te`), off the
+    step's critical path.
+    """
+    for n in range(te.shape[0]):
+        if te[n, _TE_GROUP] > 0.0:
+            if te[n, _TE_BASIS] == 0.0:
+                x = te[n, _TE_BASE] * th1
+                d = te[n, _TE_BASE] * (hh * w1)
+            else:
+                x = te[n, _TE_BASE] * th2
+                d = te[n, _TE_BASE] * (hh * w2)
+            if exact:
+                s0 = math.sin(x)
+                c0 = math.cos(x)
+            else:
+                s0, c0 = _rotated(trig[n, 1], trig[n, 2], trig[n, 0], x - trig[n, 0])
+            trig[n, 0] = x
+            trig[n, 1] = s0
+            trig[n, 2] = c0
+            sd, cd = _rotated(0.0, 1.0, 0.0, d)
+            trig[n, 3] = x + d
+            trig[n, 4] = s0 * cd + c0 * sd
+            trig[n, 5] = c0 * cd - s0 * sd
+            s2d = 2.0 * sd * cd
+            c2d = cd * cd - sd * sd
+            trig[n, 6] = x + 2.0 * d
+            trig[n, 7] = s0 * c2d + c0 * s2d
+            trig[n, 8] = c0 * c2d - s0 * s2d
+
+
+@njit(cache=True, inline='always')
+def _te(col, e1, e2, w1, w2, te, trig):
     """Transmission error on both flanks, their time derivatives and the runout part.
 
-    Rows of ``te`` are grouped by base angle (pack_spec): one sin/cos per group,
-    harmonics k by rotation, sin(k x + phi) = s_k cos(phi) + c_k sin(phi).
+    At the angles of ``trig``'s columns ``col`` (:func:`_te_angles`) plus (e1, e2), the stage's small
+    departure from them (pinion, wheel): each group's sin and cos are rotated by its base times
+    that (:func:`_rotated`), harmonics k by rotation, sin(k x + phi) = s_k cos(phi) + c_k sin(phi).
     Returns (e_d, e_d', shift, e_b, e_b').
     """
     e_d = 0.0
@@ -173,13 +254,12 @@ def _te(th1, th2, w1, w2, te):
     for n in range(te.shape[0]):
         if te[n, _TE_GROUP] > 0.0:
             if te[n, _TE_BASIS] == 0.0:
-                x = te[n, _TE_BASE] * th1
+                d = te[n, _TE_BASE] * e1
                 wb = te[n, _TE_BASE] * w1
             else:
-                x = te[n, _TE_BASE] * th2
+                d = te[n, _TE_BASE] * e2
                 wb = te[n, _TE_BASE] * w2
-            s1 = math.sin(x)
-            c1 = math.cos(x)
+            s1, c1 = _rotated(trig[n, col + 1], trig[n, col + 2], trig[n, col], d)
             sk = s1
             ck = c1
             kcur = 1.0
@@ -200,7 +280,8 @@ def _te(th1, th2, w1, w2, te):
 
 
 @njit(cache=True, inline='always')
-def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref, thref0, ierr, loop, tooth_window):
+def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, trig, col, e1, e2, drive, load, wref, thref0, ierr, loop,
+           tooth_window, friction):
     """Right-hand side of Eq. 25 (+ motor DOF) on scalars (kept in registers).
 
     Returns (theta1'', theta2'', theta_m', theta_m'', F, k, contact state, T_in, T_out, de/dt of the flank in
@@ -210,9 +291,9 @@ def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref,
     rb2 = P[_RB2]
     # unconditional call (zero-length loop without terms): a runtime branch around it
     # made numba/LLVM compile the whole right-hand side 2x slower
-    ed, edd, shift, eb, ebd = _te(th1, th2, w1, w2, te)
+    ed, edd, shift, eb, ebd = _te(col, e1, e2, w1, w2, te, trig)
     # runout moves the contact geometry with the gear: pair phase theta1 - shift/rb1
-    ktot, a1, a2 = _stiffness(th1 - shift * P[_INV_RB1], w1, w2, P, kp, ftab, tooth_window)
+    ktot, a1, a2 = _stiffness(th1 - shift * P[_INV_RB1], w1, w2, P, kp, ftab, tooth_window, friction)
     dte = rb1 * th1 - rb2 * th2
     ddte = rb1 * w1 - rb2 * w2
     hb = P[_HB]
@@ -233,7 +314,9 @@ def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref,
                 force = 0.0
     tf1 = 0.0
     tf2 = 0.0
-    if P[_MU] > 0.0 and state > 0.0 and ktot > 0.0:
+    if friction and state > 0.0 and ktot > 0.0:
+        # the friction arms per unit force, a / ktot: divisions independent of the force (off the
+        # step's critical path)
         s = P[_MU] * force / ktot
         tf1 = -s * a1
         tf2 = s * a2
@@ -273,17 +356,23 @@ def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, drive, load, wref,
     return dw1, dw2, dthm, dwm, force, ktot, state, tin, tout, ebd if state < 0.0 else edd
 
 @njit(cache=True, inline='always')
-def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, tooth_window):
+def _rk4_samples(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, tooth_window,
+                 friction):
     """Advance ``out.shape[0]`` output samples with classical RK4 (n_sub steps each).
 
     Row s of ``out`` is the plant at the start of sample s; inputs are held over the
-    sample; ``P`` is the packed parameter tuple of :func:`pack_spec`; ``tooth_window``
-    (:func:`kernel_window`) a constant of the build that inlines this (:data:`_ADVANCE`).
+    sample; ``P`` is the packed parameter tuple of :func:`pack_spec`; ``tooth_window`` and
+    ``friction`` (:func:`kernel_build`) constants of the build that inlines this (:data:`_ADVANCE`).
+    ``trig`` (len(te) + 1 rows, kept between calls) holds the transmission error's angles and their
+    sines and cosines; its last row's first entry counts the RK4 steps to the next exact ones
+    (0: exact at the next step; :data:`TE_EXACT_EVERY_STEPS`). Returns de/dt of the flank in contact
+    at the end state (what column 12 of the next sample will hold).
     """
     n = out.shape[0]
     th1, th2, w1, w2, thm, wm = y[0], y[1], y[2], y[3], y[4], y[5]
     rb1 = P[_RB1]
     rb2 = P[_RB2]
+    nte = te.shape[0]
     for s in range(n):
         d = drive[s]
         ld = load[s]
@@ -304,9 +393,14 @@ def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, 
         for sub in range(ns):
             t0 = sub * h
             hh = 0.5 * h
+            # the TE's sines and cosines at the step's start; the later stages rotate them on
+            exact = trig[nte, 0] <= 0.0
+            _te_angles(th1, th2, w1, w2, hh, te, trig, exact)
+            trig[nte, 0] = TE_EXACT_EVERY_STEPS - 1 if exact else trig[nte, 0] - 1.0
             # stage 1 (its derivative at the sample start also gives the outputs)
             a1, b1, c1, d1, force, ktot, state, tin, tout, te_rate = _deriv(
-                th1, th2, w1, w2, thm, wm, t0, P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+                th1, th2, w1, w2, thm, wm, t0, P, kp, ftab, te, trig, _TRIG_START, 0.0, 0.0, d, ld, wr, tr0, ie, loop,
+                tooth_window, friction)
             if sub == 0:
                 out[s, 0] = th1
                 out[s, 1] = th2
@@ -325,15 +419,15 @@ def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, 
             v1, v2 = w1 + hh * a1, w2 + hh * b1
             a2, b2, c2, d2, _, _, _, _, _, _ = _deriv(
                 th1 + hh * w1, th2 + hh * w2, v1, v2, thm + hh * c1, wm + hh * d1, t0 + hh,
-                P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+                P, kp, ftab, te, trig, _TRIG_MID, 0.0, 0.0, d, ld, wr, tr0, ie, loop, tooth_window, friction)
             u1, u2 = w1 + hh * a2, w2 + hh * b2
             a3, b3, c3, d3, _, _, _, _, _, _ = _deriv(
                 th1 + hh * v1, th2 + hh * v2, u1, u2, thm + hh * c2, wm + hh * d2, t0 + hh,
-                P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+                P, kp, ftab, te, trig, _TRIG_MID, hh * hh * a1, hh * hh * b1, d, ld, wr, tr0, ie, loop, tooth_window, friction)
             x1, x2 = w1 + h * a3, w2 + h * b3
             a4, b4, c4, d4, _, _, _, _, _, _ = _deriv(
                 th1 + h * u1, th2 + h * u2, x1, x2, thm + h * c3, wm + h * d3, t0 + h,
-                P, kp, ftab, te, d, ld, wr, tr0, ie, loop, tooth_window)
+                P, kp, ftab, te, trig, _TRIG_END, h * hh * a2, h * hh * b2, d, ld, wr, tr0, ie, loop, tooth_window, friction)
             th1 += h / 6.0 * (w1 + 2.0 * v1 + 2.0 * u1 + x1)
             th2 += h / 6.0 * (w2 + 2.0 * v2 + 2.0 * u2 + x2)
             thm += h / 6.0 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
@@ -349,30 +443,45 @@ def _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, 
     y[3] = w2
     y[4] = thm
     y[5] = wm
+    # the TE rate at the end state as the next step's stage 1 computes it (the last difference of
+    # the sampled deflection acceleration; the cache itself is left to that step)
+    ahead = trig.copy()
+    _te_angles(th1, th2, w1, w2, 0.0, te, ahead, ahead[nte, 0] <= 0.0)
+    return _deriv(th1, th2, w1, w2, thm, wm, 0.0, P, kp, ftab, te, ahead, _TRIG_START, 0.0, 0.0, 0.0, 0.0, 0.0,
+                  thref[0], thref[1], loop, tooth_window, friction)[9]
 
 
 @njit(cache=True)
-def _advance_whole_engagement(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
+def _advance_whole_engagement(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
     """:func:`_rk4_samples` of a model whose tooth factors act over the whole engagement."""
-    _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, False)
+    return _rk4_samples(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, False, False)
 
 
 @njit(cache=True)
-def _advance_tooth_window(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
+def _advance_tooth_window(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
     """:func:`_rk4_samples` of a model with a tooth factor over a window of the engagement."""
-    _rk4_samples(y, thref, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, True)
+    return _rk4_samples(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, True, False)
 
 
-#: The compiled RK4 loop by :func:`kernel_window`. Two builds, not a run-time flag: the window's few
-#: lines in the right-hand side, never taken by a model without it, made numba/LLVM compile the whole
-#: RK4 step 40 % slower (measured: 100 against 140 ns per sample of the paper model). Module-level
-#: functions, so that numba's cache holds them (closures of a kernel factory recompiled in every
-#: process: 8-10 s before the first sample).
-_ADVANCE = {False: _advance_whole_engagement, True: _advance_tooth_window}
+@njit(cache=True)
+def _advance_whole_engagement_friction(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
+    """:func:`_advance_whole_engagement` with sliding friction."""
+    return _rk4_samples(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, False, True)
 
 
+@njit(cache=True)
+def _advance_tooth_window_friction(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out):
+    """:func:`_advance_tooth_window` with sliding friction."""
+    return _rk4_samples(y, thref, trig, dt, n_sub, P, kp, ftab, te, drive, load, wref, loop, out, True, True)
 
 
+#: The compiled RK4 loop by :func:`kernel_build` (tooth window, friction). Builds, not run-time flags:
+#: a feature's lines in the right-hand side, never taken by a model without it, made numba/LLVM
+#: compile the whole RK4 step slower (measured: the window's 100 against 140 ns per sample of the
+#: paper model; friction's 66 against 111 ns). Module-level functions, so that numba's cache holds them
+#: (closures of a kernel factory recompiled in every process: 8-10 s before the first sample).
+_ADVANCE = {(False, False): _advance_whole_engagement, (True, False): _advance_tooth_window,
+            (False, True): _advance_whole_engagement_friction, (True, True): _advance_tooth_window_friction}
 
 
 #: Where the drive's speed loop may close when the input shaft is compliant (a bench form): on the
@@ -381,10 +490,10 @@ _ADVANCE = {False: _advance_whole_engagement, True: _advance_tooth_window}
 DRIVE_LOOPS = ('motor', 'pinion')
 
 
-def kernel_window(P):
-    """True when a packed spec's tooth factor acts over a window of the engagement (the kernel's
-    ``tooth_window`` build)."""
-    return bool(P[_TOOTH] > 0.0 and (P[_WIN_LO] > 0.0 or P[_WIN_HI] < P[_ENGAGE]))
+def kernel_build(P):
+    """The kernel build a packed spec needs (:data:`_ADVANCE`): (tooth factor over a window of the
+    engagement, sliding friction)."""
+    return (bool(P[_TOOTH] > 0.0 and (P[_WIN_LO] > 0.0 or P[_WIN_HI] < P[_ENGAGE])), bool(P[_MU] > 0.0))
 
 
 def pack_spec(spec, speed_loop_bandwidth_hz=DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, angle_lock=False, drive_loop='motor'):
@@ -663,7 +772,9 @@ class PlantStepper:
         self.pinion_speed_rpm = self.spec.pinion_speed_rpm
         self._P, self._kp, self._ftab, self._te = pack_spec(self.spec, self.speed_loop_bandwidth_hz,
                                                             self.angle_lock, self.drive_loop)
-        self._advance = _ADVANCE[kernel_window(self._P)]
+        self._advance = _ADVANCE[kernel_build(self._P)]
+        # the transmission error's angles, sines and cosines between calls; exact at the next step
+        self._trig = np.zeros((self._te.shape[0] + 1, _TRIG_NCOL))
         self.substeps = self._fixed_substeps or substeps_for(
             self.spec, self.sample_rate_hz, self.speed_loop_bandwidth_hz)
 
@@ -697,6 +808,7 @@ class PlantStepper:
             self._loop_on = bool(state['speed_loop_on'])
         if 'time_s' in state:
             self.time_s = float(state['time_s'])
+        self._trig[-1, 0] = 0.0       # the transmission error's sines and cosines anew at the next step
         # the sampled acceleration's memory: given, or none (a new state is a new start)
         last = state.get('last_mesh_speed_m_s')
         self._v_last = None if last is None else _number('state.last_mesh_speed_m_s', last, -1e6, 1e6, 'm/s')
@@ -710,7 +822,8 @@ class PlantStepper:
         The first call of the cached kernel in a process takes about 0.1 s; a
         real-time plant calls this before its first block.
         """
-        self._advance(self._y.copy(), self._thref.copy(), 1.0 / self.sample_rate_hz, self.substeps, self._P,
+        self._advance(self._y.copy(), self._thref.copy(), self._trig.copy(), 1.0 / self.sample_rate_hz, self.substeps,
+                      self._P,
                       self._kp, self._ftab, self._te, np.zeros(1), np.zeros(1), np.zeros(1), False,
                       np.empty((1, len(CHANNELS))))
 
@@ -753,19 +866,20 @@ class PlantStepper:
                 self._thref[1] = 0.0
                 self._loop_on = True
         out = np.empty((n, len(CHANNELS)))
-        self._advance(self._y, self._thref, 1.0 / self.sample_rate_hz, self.substeps, self._P,
-                      self._kp, self._ftab, self._te, drive, load, wref, self._loop_on, out)
+        rate_end = self._advance(self._y, self._thref, self._trig, 1.0 / self.sample_rate_hz, self.substeps,
+                                 self._P, self._kp, self._ftab, self._te, drive, load, wref, self._loop_on, out)
         if not np.all(np.isfinite(self._y)):
             raise FloatingPointError('the integration diverged (non-finite state); '
                                      'reduce the RK4 step (substeps) or check the parameters')
-        self._sampled_acceleration(out)
+        self._sampled_acceleration(out, rate_end)
         self.time_s += n / self.sample_rate_hz
         return out
 
-    def _sampled_acceleration(self, out):
+    def _sampled_acceleration(self, out, rate_end):
         """``dte_accel`` as the DAQ samples it: the mean over +-1 sample, ``(v[s+1] - v[s-1]) / 2 dt``
         of the mesh speed ``v = rb1 w1 - rb2 w2``; ``deflection_accel`` the same of the
-        deflection speed ``v - de/dt`` (the flank in contact; the driving flank when separated).
+        deflection speed ``v - de/dt`` (the flank in contact; the driving flank when separated;
+        ``rate_end`` the kernel's de/dt at the end state).
 
         A point sample of the mesh acceleration would alias its high mesh harmonics (the
         stiffness table's kinks give corners): at 600 rpm the 238th, at 49.98 kHz, folds onto
@@ -776,40 +890,47 @@ class PlantStepper:
         if out.shape[0] == 0:
             return
         g = self.spec.geometry
-        v = g.rb1 * out[:, 2] - g.rb2 * out[:, 3]
         v_end = g.rb1 * self._y[2] - g.rb2 * self._y[3]
-        out[:, 13] = out[:, 6]          # the kernel's value at the sample instant
-        out[:, 6], self._v_last = self._sampled_derivative(v, v_end, self._v_last)
-        if not self.spec.transmission_error:
-            out[:, 12], self._u_last = out[:, 6], self._v_last
-            return
-        # the kernel left de/dt of the flank in contact at each sample start in column 12
-        flank = 'back' if out[-1, 9] < 0.0 else 'drive'
-        rate_end = float(self.spec.transmission_error_rate_m_s(self._y[0], self._y[1], self._y[2], self._y[3], flank))
-        out[:, 12], self._u_last = self._sampled_derivative(v - out[:, 12], v_end - rate_end, self._u_last)
-
-    def _sampled_derivative(self, v, v_end, v_last):
-        """``(v[s+1] - v[s-1]) / 2 dt`` (one-sided at a run's first sample) and the new last value."""
-        derivative = np.empty(v.size)
-        _central_difference(np.ascontiguousarray(v), float(v_end), math.nan if v_last is None else float(v_last),
-                            float(self.sample_rate_hz), derivative)
-        return derivative, float(v[-1])
+        self._v_last, self._u_last = _sampled_accelerations(
+            out, g.rb1, g.rb2, v_end, v_end - rate_end, math.nan if self._v_last is None else self._v_last,
+            math.nan if self._u_last is None else self._u_last, float(self.sample_rate_hz),
+            bool(self.spec.transmission_error))
 
 
 @njit(cache=True)
-def _central_difference(v, v_end, v_last, fs, out):
-    """``out[s] = (v[s+1] - v[s-1]) fs / 2``, ``v[n] = v_end``, ``v[-1] = v_last``; one-sided
-    ``(v[1] - v[0]) fs`` at the first sample when ``v_last`` is NaN (a run's start)."""
-    n = v.size
+def _sampled_accelerations(out, rb1, rb2, v_end, u_end, v_last, u_last, fs, deflection):
+    """In place in the kernel's ``out``: column 13 = the point acceleration of column 6; column 6 =
+    ``(v[s+1] - v[s-1]) fs / 2`` of ``v = rb1 w1 - rb2 w2`` (``v[n] = v_end``, ``v[-1] = v_last``;
+    one-sided ``(v[1] - v[0]) fs`` at the first sample when ``v_last`` is NaN, a run's start);
+    column 12 the same of ``u = v - column 12`` (the TE rate; ``u_end``, ``u_last``) when
+    ``deflection``, else column 6. Returns (v[n-1], u[n-1])."""
+    n = out.shape[0]
     half = 0.5 * fs
+    v_prev = v_last
+    u_prev = u_last
+    v = rb1 * out[0, 2] - rb2 * out[0, 3]
+    u = v - out[0, 12]
     for s in range(n):
-        after = v[s + 1] if s + 1 < n else v_end
-        if s > 0:
-            out[s] = (after - v[s - 1]) * half
-        elif math.isnan(v_last):
-            out[s] = (after - v[0]) * fs
+        if s + 1 < n:
+            v_next = rb1 * out[s + 1, 2] - rb2 * out[s + 1, 3]
+            u_next = v_next - out[s + 1, 12]
         else:
-            out[s] = (after - v_last) * half
+            v_next = v_end
+            u_next = u_end
+        out[s, 13] = out[s, 6]
+        if math.isnan(v_prev):
+            out[s, 6] = (v_next - v) * fs
+        else:
+            out[s, 6] = (v_next - v_prev) * half
+        if not deflection:
+            out[s, 12] = out[s, 6]
+        elif math.isnan(u_prev):
+            out[s, 12] = (u_next - u) * fs
+        else:
+            out[s, 12] = (u_next - u_prev) * half
+        v_prev, v = v, v_next
+        u_prev, u = u, u_next
+    return v_prev, u_prev if deflection else v_prev
 
 
 def simulate(model, duration_s, pinion_speed_rpm, input_torque_nm, sample_rate_hz=50_000, *,

@@ -238,19 +238,6 @@ class PlantSpec:
                 e = e + term.amplitude_back_m * np.sin(term.multiplier * ang + term.phase_back_rad)
         return e
 
-    def transmission_error_rate_m_s(self, theta1_rad, theta2_rad, pinion_speed_rad_s, wheel_speed_rad_s,
-                                    flank='drive'):
-        """de/dt [m/s] on the driving (``'drive'``) or back flank at the given angles and speeds (vectorised)."""
-        th1, th2 = np.asarray(theta1_rad, float), np.asarray(theta2_rad, float)
-        w1, w2 = np.asarray(pinion_speed_rad_s, float), np.asarray(wheel_speed_rad_s, float)
-        rate = np.zeros(np.broadcast(th1, th2, w1, w2).shape)
-        for term in self.transmission_error:
-            ang, w = (th1, w1) if term.angle == 'pinion' else (th2, w2)
-            amp, phase = ((term.amplitude_drive_m, term.phase_drive_rad) if flank == 'drive'
-                          else (term.amplitude_back_m, term.phase_back_rad))
-            rate = rate + amp * term.multiplier * w * np.cos(term.multiplier * ang + phase)
-        return rate
-
     def contact_position_m(self, pair_angle_rad):
         """Distance |N1 C| of a pair's contact point from N1 on the line of action [m]."""
         return self.geometry.start_of_contact_m + self.geometry.rb1 * (

@@ -29,15 +29,18 @@ from numba import njit
 
 from gear_model.physics.dynamics import (BRAKE_SPEED_SCALE_RAD_S, CHANNELS,
                                          DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, FRICTION_REGULARISATION_M_S, SimulationResult,
-                                         _deriv, kernel_window, pack_spec, static_rolling_state)
+                                         _TRIG_NCOL, _TRIG_START, _deriv, _te_angles, kernel_build, pack_spec, static_rolling_state)
 
 __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
 
 
 @njit(cache=True)
-def _compiled_rhs(t, y, P, kp, ftab, te, drive, load, wref, thref0, loop, tooth_window):
-    a1, b1, c1, d1, _, _, _, _, _, _ = _deriv(y[0], y[1], y[2], y[3], y[4], y[5], t, P, kp, ftab,
-                                              te, drive, load, wref, thref0, 0.0, loop, tooth_window)
+def _compiled_rhs(t, y, P, kp, ftab, te, drive, load, wref, thref0, loop, tooth_window, friction):
+    trig = np.empty((te.shape[0], _TRIG_NCOL))
+    _te_angles(y[0], y[1], y[2], y[3], 0.0, te, trig, True)
+    a1, b1, c1, d1, _, _, _, _, _, _ = _deriv(y[0], y[1], y[2], y[3], y[4], y[5], t, P, kp, ftab, te, trig,
+                                              _TRIG_START, 0.0, 0.0, drive, load, wref, thref0, 0.0, loop, tooth_window,
+                                              friction)
     out = np.empty(6)
     out[0] = y[2]
     out[1] = y[3]
@@ -60,7 +63,7 @@ class CompiledRHS:
         self.packed = pack_spec(spec, speed_loop_bandwidth_hz)
         self.args = (drive_torque_nm, load_torque_nm,
                      0.0 if speed_reference_rad_s is None else speed_reference_rad_s,
-                     reference_angle0_rad, speed_reference_rad_s is not None, kernel_window(self.packed[0]))
+                     reference_angle0_rad, speed_reference_rad_s is not None) + kernel_build(self.packed[0])
 
     def __call__(self, t, y):
         P, kp, ftab, te = self.packed
