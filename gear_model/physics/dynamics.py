@@ -315,8 +315,6 @@ def _deriv(th1, th2, w1, w2, thm, wm, t_rel, P, kp, ftab, te, trig, col, e1, e2,
     tf1 = 0.0
     tf2 = 0.0
     if friction and state > 0.0 and ktot > 0.0:
-        # the friction arms per unit force, a / ktot: divisions independent of the force (off the
-        # step's critical path)
         s = P[_MU] * force / ktot
         tf1 = -s * a1
         tf2 = s * a2
