@@ -820,10 +820,9 @@ class PlantStepper:
         The first call of the cached kernel in a process takes about 0.1 s; a
         real-time plant calls this before its first block.
         """
-        self._advance(self._y.copy(), self._thref.copy(), self._trig.copy(), 1.0 / self.sample_rate_hz, self.substeps,
-                      self._P,
-                      self._kp, self._ftab, self._te, np.zeros(1), np.zeros(1), np.zeros(1), False,
-                      np.empty((1, len(CHANNELS))))
+        self._advance(self._y.copy(), self._thref.copy(), self._trig.copy(), 1.0 / self.sample_rate_hz,
+                      self.substeps, self._P, self._kp, self._ftab, self._te, np.zeros(1), np.zeros(1), np.zeros(1),
+                      False, np.empty((1, len(CHANNELS))))
 
     def advance(self, n_samples, drive_torque_nm, load_torque_nm, speed_reference_rad_s=None):
         """Integrate ``n_samples`` output samples.

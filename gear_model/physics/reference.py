@@ -29,7 +29,8 @@ from numba import njit
 
 from gear_model.physics.dynamics import (BRAKE_SPEED_SCALE_RAD_S, CHANNELS,
                                          DEFAULT_SPEED_LOOP_BANDWIDTH_HZ, FRICTION_REGULARISATION_M_S, SimulationResult,
-                                         _TRIG_NCOL, _TRIG_START, _deriv, _te_angles, kernel_build, pack_spec, static_rolling_state)
+                                         _TRIG_NCOL, _TRIG_START, _deriv, _te_angles, kernel_build, pack_spec,
+                                         static_rolling_state)
 
 __all__ = ['reference_simulate', 'ReferenceRHS', 'CompiledRHS']
 
