@@ -56,6 +56,9 @@
     torque_time_constant_s: 0.10    # powder torque build-up [s] (ASSUMED)
     torque_ramp_rate_n_m_per_s: 20.0   # tension controller soft start/stop, wheel torque [N m/s]
     hysteresis_current_a: 0.002     # magnetisation hysteresis width [A] (ASSUMED)
+    torque_fluctuation: 0.0         # sd of the powder torque / its mean [-] (0: steady, as the paper's model)
+    torque_fluctuation_time_s: 0.02 # its correlation time [s] (ASSUMED)
+    fluctuation_seed: 3             # its generator seed
     status_rate_hz: 10.0         # brake/status rate [Hz, bench time]
 
 /**/encoders:

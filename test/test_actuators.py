@@ -187,6 +187,57 @@ def test_brake_current_mode_follows_the_torque_current_characteristic():
     assert state.mode == 'current' and state.setpoint_n_m == pytest.approx(10.0)
 
 
+def test_brake_torque_fluctuates_about_its_mean_with_the_stated_sd_and_correlation_time():
+    """A steady brake stays steady; one with ``torque_fluctuation`` 0.5 % (20 ms) keeps its mean torque and
+    scatters about it by 0.5 %, with the lag-one correlation exp(-dt / tau) of a first-order process."""
+    steady = MagneticPowderBrake(BrakeParameters(hysteresis_current_a=0.0, torque_ramp_rate_n_m_per_s=1e6))
+    params = BrakeParameters(hysteresis_current_a=0.0, torque_ramp_rate_n_m_per_s=1e6, torque_fluctuation=0.005,
+                             torque_fluctuation_time_s=0.02, fluctuation_seed=11)
+    brake = MagneticPowderBrake(params)
+    for b in (steady, brake):
+        b.request_torque(20.0)
+    for _ in range(300):      # 3 s: the lags settle
+        steady.scan(DT), brake.scan(DT)
+    calm = np.array([steady.scan(DT).torque_n_m for _ in range(20000)])
+    torque = np.array([brake.scan(DT).torque_n_m for _ in range(20000)])
+    assert np.ptp(calm) < 1e-6 * 20.0 and steady.fluctuation.factor(DT) == 1.0
+    relative = torque / calm - 1.0
+    assert np.mean(torque) == pytest.approx(20.0, rel=5e-4)
+    assert np.std(relative) == pytest.approx(0.005, rel=0.05)
+    lag_one = np.corrcoef(relative[:-1], relative[1:])[0, 1]
+    assert lag_one == pytest.approx(math.exp(-DT / 0.02), abs=0.02)
+    # the same seed gives the same torque, another seed another
+    again = MagneticPowderBrake(params)
+    other = MagneticPowderBrake(BrakeParameters(torque_fluctuation=0.005, fluctuation_seed=12))
+    assert again.fluctuation.factor(DT) == MagneticPowderBrake(params).fluctuation.factor(DT)
+    assert other.fluctuation.factor(DT) != again.fluctuation.factor(DT)
+    with pytest.raises(ParameterError, match='torque_fluctuation'):
+        BrakeParameters(torque_fluctuation=0.2)
+
+
+@pytest.mark.parametrize('start', ['rest', 'rolling'])
+def test_a_steady_brake_repeats_the_motion_and_a_fluctuating_one_moves_it_with_the_record_seed(tmp_path, start):
+    """Two recordings of one bench with other seeds: with a steady brake the plant is deterministic and
+    the (noise-free) encoders count the same motion; with the brake's torque fluctuating 0.1 % the seed
+    reaches the motion, by a few counts (both starts: the brake model, or the rolling recorder's load)."""
+    from gear_bench.bags.reader import load_measurement
+    from gear_bench.bags.synthesis import synthesize_bag
+    from gear_model.analysis.compare import default_model_path
+    from gear_model.physics.model import GearPairModel
+    model = GearPairModel.from_yaml(default_model_path())
+    angles = {}
+    for fluctuation in (0.0, 0.001):
+        for seed in (1, 2):
+            path = tmp_path / f'{fluctuation}_{seed}'
+            synthesize_bag(path, model, [(600, 5.0, 1.5)], seed=seed, start=start,
+                           sensor_parameters={'brake': {'torque_fluctuation': fluctuation}})
+            angles[fluctuation, seed] = load_measurement(path).pinion_angle_rad
+    count = 2 * math.pi / 14400
+    assert np.array_equal(angles[0.0, 1], angles[0.0, 2])
+    moved = np.max(np.abs(angles[0.001, 1] - angles[0.001, 2])) / count
+    assert 1.0 < moved < 200.0, moved
+
+
 def test_brake_refuses_out_of_range_setpoints():
     brake = MagneticPowderBrake()
     ok, reason = brake.request_torque(250.0)

@@ -24,7 +24,7 @@ from rosbags.typesys import Stores, get_typestore
 from gear_model.bench import blocks
 from gear_model.bench import chain
 from gear_model.bench.actuators import (BRAKE_BLOCK_CHANNELS, DRIVE_BLOCK_CHANNELS, PLC_IO_DELAY_SCANS, RPM_TO_RAD_S,
-                                        BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive,
+                                        BrakeParameters, MagneticPowderBrake, OperatingPoint, ServoDrive, TorqueFluctuation,
                                         ServoDriveParameters, speed_reference_rad_s)
 from gear_model.bench.bench_plant import BEARING_DRAG_NM, BenchPlant
 from gear_model.physics.dynamics import CHANNELS, DEFAULT_SPEED_LOOP_BANDWIDTH_HZ
@@ -145,7 +145,8 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
         A fourth value makes the step a speed sweep to that speed (run-up or coast-down).
     storage : {'mcap', 'sqlite3'}
     seed : int
-        Seeds the sensors' noise (torque meters ``seed``, accelerometer ``seed + 1``).
+        Seeds the sensors' noise (torque meters ``seed``, accelerometer ``seed + 1``) and the brake's
+        torque fluctuation (``seed + 2``).
     truth_path : str or Path, optional
         JSON file for the plant's effects and overrides (never written into the bag).
     sample_rate_hz, block_samples : int
@@ -195,8 +196,10 @@ def synthesize_bag(path, model, operating_points, storage='mcap', seed=0, truth_
                        speed_loop_bandwidth_hz=speed_loop_bandwidth_hz,
                        initial_pinion_angle_rad=float(initial_pinion_angle_rad), drive_loop=drive_loop,
                        drag_torque_nm=plant_params.get('drag_torque_nm', BEARING_DRAG_NM))
+    actuators = dict(sensor_parameters or {})
+    actuators['brake'] = dict(actuators.get('brake') or {}, fluctuation_seed=int(seed) + 2)
     program = (_program_from_rest if start == 'rest' else _program_rolling)(
-        plant, ops, model, n, fs, sensor_config, sensor_parameters)
+        plant, ops, model, n, fs, sensor_config, actuators)
     streams = {'/bench/daq/encoders': [], '/bench/daq/torque': [], '/bench/daq/accel': []}
     for k, truth, actuator_rows in program:
         t0_ns = k * n * period_ns
@@ -251,13 +254,15 @@ def _program_from_rest(plant, ops, model, n, fs, sensor_config, overrides):
 
 
 def _program_rolling(plant, ops, model, n, fs, sensor_config, overrides):
-    """A running bench: speed and brake torque ramped between the steps, no actuator blocks."""
+    """A running bench: speed and brake torque ramped between the steps (the torque with the brake's
+    fluctuation), no actuator blocks."""
     z1, z2 = model.params.pinion.teeth, model.params.wheel.teeth
     block_s = n / fs
     speed_ramp = ServoDriveParameters.from_mapping(
         _node_mapping(sensor_config, 'servo_drive', overrides)).ramp_rate_rpm_per_s * RPM_TO_RAD_S
-    torque_ramp = BrakeParameters.from_mapping(
-        _node_mapping(sensor_config, 'brake', overrides)).torque_ramp_rate_n_m_per_s
+    brake = BrakeParameters.from_mapping(_node_mapping(sensor_config, 'brake', overrides))
+    torque_ramp = brake.torque_ramp_rate_n_m_per_s
+    fluctuation = TorqueFluctuation.of_brake(brake)
     starts = np.cumsum([0.0] + [op.duration_s for op in ops])
     speed = ops[0].pinion_speed_rpm * RPM_TO_RAD_S
     load = ops[0].input_torque_nm * z2 / z1
@@ -267,4 +272,4 @@ def _program_rolling(plant, ops, model, n, fs, sensor_config, overrides):
         speed += float(np.clip(op.speed_at(k * block_s - starts[i]) * RPM_TO_RAD_S - speed, -speed_ramp * block_s,
                                speed_ramp * block_s))
         load += float(np.clip(op.input_torque_nm * z2 / z1 - load, -torque_ramp * block_s, torque_ramp * block_s))
-        yield k, plant.advance(n, 0.0, load, speed_reference_rad_s=speed), ()
+        yield k, plant.advance(n, 0.0, load * fluctuation.factor(block_s), speed_reference_rad_s=speed), ()

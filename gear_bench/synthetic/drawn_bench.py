@@ -19,7 +19,10 @@ config/bench.yaml):
   order of magnitude at best), mount mode 1.5-10 kHz, damping 0.02-0.1;
 * torque meters: offset +-0.2 N m, span +-2 %, bandwidth 0.5-2 kHz;
 * the drive's speed loop 10-40 Hz; the brake's current and powder lags
-  0.05-0.3 s and 0.03-0.3 s;
+  0.05-0.3 s and 0.03-0.3 s, its torque's fluctuation 0.01-0.1 % sd
+  (:class:`gear_model.bench.actuators.TorqueFluctuation`: no real brake is
+  perfectly steady, and an exactly steady one makes the motion exactly
+  periodic, which no real recording is);
 * the recording starts from rest (the bench's own recorder) or in steady
   rolling with the encoders zeroed under load at a random shaft angle and no
   drive/brake blocks (a DAQ-only recorder started on a running bench).
@@ -179,7 +182,8 @@ def draw_bench(model, seed, start=None, forms=None):
     sensors['accelerometer'].update(response=drawn['accelerometer_response'],
                                     sampling=drawn['accelerometer_sampling'])
     sensors['brake'] = {'current_time_constant_s': _log_uniform(rng, 0.05, 0.3),
-                        'torque_time_constant_s': _log_uniform(rng, 0.03, 0.3)}
+                        'torque_time_constant_s': _log_uniform(rng, 0.03, 0.3),
+                        'torque_fluctuation': _log_uniform(rng, 1e-4, 1e-3)}
     return BenchDraw(overrides=overrides, sensor_parameters=sensors, speed_loop_bandwidth_hz=loop_hz,
                      start=start or drawn_start, seed=int(seed), notes={'pom_modulus_scale': modulus},
                      forms=drawn)

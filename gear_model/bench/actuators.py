@@ -24,7 +24,7 @@ from gear_model.physics.model import GearPairModel
 from gear_model.physics.parameters import ParameterError, ParameterRange, default_config_path, load_parameters
 
 __all__ = ['ServoDriveParameters', 'ServoDrive', 'DriveCommand',
-           'BrakeParameters', 'MagneticPowderBrake', 'BrakeState',
+           'BrakeParameters', 'MagneticPowderBrake', 'BrakeState', 'TorqueFluctuation',
            'OperatingPoint', 'Scenario', 'load_scenario', 'RPM_TO_RAD_S', 'PLC_IO_DELAY_SCANS',
            'DRIVE_BLOCK_CHANNELS', 'BRAKE_BLOCK_CHANNELS', 'speed_reference_rad_s']
 
@@ -350,6 +350,14 @@ class BrakeParameters:
         Width of the magnetisation hysteresis in current (play operator):
         the torque follows the current only after the current reverses by
         this much; leaves a remanent torque after release.
+    torque_fluctuation : float
+        Standard deviation of the powder's torque relative to its mean [-]
+        (:class:`TorqueFluctuation`; 0 = a perfectly steady brake, as the
+        paper's model has it). ASSUMED default 0.
+    torque_fluctuation_time_s : float
+        Correlation time of that fluctuation [s].
+    fluctuation_seed : int
+        Seeds the fluctuation.
     """
 
     rated_torque_n_m: float = 200.0
@@ -358,6 +366,9 @@ class BrakeParameters:
     torque_time_constant_s: float = 0.10
     torque_ramp_rate_n_m_per_s: float = 20.0
     hysteresis_current_a: float = 0.002
+    torque_fluctuation: float = 0.0
+    torque_fluctuation_time_s: float = 0.02
+    fluctuation_seed: int = 3
 
     #: Valid range of each field (the brake node declares its parameters from it).
     RANGES = {
@@ -369,6 +380,9 @@ class BrakeParameters:
                                                      'soft start/stop ramp of the wheel torque setpoint'),
         'hysteresis_current_a': ParameterRange(0.0, 20.0, 'A', 'magnetisation hysteresis width',
                                                note='at most 0.2 x rated_current_a'),
+        'torque_fluctuation': ParameterRange(0.0, 0.05, '-', 'sd of the powder torque relative to its mean'),
+        'torque_fluctuation_time_s': ParameterRange(1e-3, 10.0, 's', 'correlation time of the torque fluctuation'),
+        'fluctuation_seed': ParameterRange(0, 10 ** 9, '-', 'seed of the torque fluctuation', integer=True),
     }
 
     def __post_init__(self):
@@ -412,6 +426,40 @@ class BrakeState:
     mode: str
 
 
+class TorqueFluctuation:
+    """Slow random fluctuation of a powder brake's torque: the factor ``1 + sd x`` per scan.
+
+    ``x`` is a unit-variance first-order (Ornstein-Uhlenbeck) process with
+    correlation time ``time_s``, sampled exactly at each scan. A powder brake's
+    torque is never perfectly steady (the powder chains re-form as the rotor
+    turns); the paper's model, and a bench simulator without it, turn an
+    exactly locked speed into an exactly periodic motion, whose encoder
+    counting error gathers in lines no noise-free motion estimate can place
+    (docs/diagnosis.md, "Honest limits"). Signature: random, not synchronous
+    with any shaft, so it averages out of the shaft TSAs and leaves broadband
+    speed and DTE noise below the drive loop's bandwidth.
+    """
+
+    def __init__(self, sd, time_s, seed):
+        self.sd = float(sd)
+        self.time_s = float(time_s)
+        self._rng = np.random.default_rng(int(seed))
+        self._x = self._rng.standard_normal() if self.sd > 0.0 else 0.0
+
+    def factor(self, dt_s):
+        """The torque factor for the next scan of ``dt_s`` seconds (1 when ``sd`` is 0)."""
+        if self.sd == 0.0:
+            return 1.0
+        a = math.exp(-dt_s / self.time_s)
+        self._x = a * self._x + math.sqrt(1.0 - a * a) * self._rng.standard_normal()
+        return 1.0 + self.sd * self._x
+
+    @classmethod
+    def of_brake(cls, params):
+        """The fluctuation of a :class:`BrakeParameters`."""
+        return cls(params.torque_fluctuation, params.torque_fluctuation_time_s, params.fluctuation_seed)
+
+
 class MagneticPowderBrake:
     """Tension controller + powder brake: setpoint -> current loop -> hysteresis -> lagged torque.
 
@@ -421,11 +469,13 @@ class MagneticPowderBrake:
     usual for powder brakes; the applied torque therefore differs from the
     setpoint by the hysteresis (half its width times the torque per current).
     Each :meth:`scan` advances the ramp, then the exact discretisation of the
-    two first-order lags over ``dt_s`` with the command held constant.
+    two first-order lags over ``dt_s`` with the command held constant; the
+    torque it returns carries the powder's fluctuation (:class:`TorqueFluctuation`).
     """
 
     def __init__(self, params=BrakeParameters()):
         self.params = params
+        self.fluctuation = TorqueFluctuation.of_brake(params)
         self.mode = 'torque'
         self.target_current_a = 0.0     # requested current (setpoint / nominal characteristic) [A]
         self.current_command_a = 0.0    # after the soft-start ramp [A]
@@ -473,7 +523,7 @@ class MagneticPowderBrake:
         self.magnetisation_a = min(max(self.magnetisation_a, self.current_a - half), self.current_a + half)
         static = p.torque_per_current_n_m_per_a * max(self.magnetisation_a, 0.0)
         self.torque_n_m += (static - self.torque_n_m) * (1.0 - math.exp(-dt_s / p.torque_time_constant_s))
-        return BrakeState(torque_n_m=self.torque_n_m, current_a=self.current_a,
+        return BrakeState(torque_n_m=self.torque_n_m * self.fluctuation.factor(dt_s), current_a=self.current_a,
                           current_command_a=self.current_command_a,
                           setpoint_n_m=self.target_current_a * p.torque_per_current_n_m_per_a,
                           mode=self.mode)
