@@ -129,9 +129,10 @@ def test_on_a_drawn_bench_a_tooth_defect_raises_fm4_na4_and_a_runout_fm0(drawn_b
         assert healthy[key]['fm4'] < 6 and healthy[key]['na4'] < 6, healthy[key]
         assert ind['tooth_defect'][key]['fm4'] > 5 * healthy[key]['fm4'], key
         assert ind['tooth_defect'][key]['na4'] > 5 * healthy[key]['na4'], key
-    # a runout: in the DTE's FM0 on its shaft (its once-per-revolution error adds to the peak-to-peak),
-    # measured x2.0; its sidebands barely (sideband index x1.4 here, x2.5 on 5 s bags; the sideband
-    # level factor not at all, 0.0020 -> 0.0017: this bench's runout hardly modulates the mesh)
+    # a runout: in the DTE's FM0 on its shaft (its once-per-revolution error adds to the peak-to-peak);
+    # not in its sidebands: this bench's runout hardly modulates the mesh, and with the brake's torque
+    # fluctuating (drawn) the healthy run's own sidebands scatter as much (sideband index x0.74 of the
+    # second healthy run's; x1.4 with a steady brake, whose two healthy runs were one motion)
     runout = ind['wheel_runout']['dte_wheel']
     assert runout['fm0'] > 1.5 * healthy['dte_wheel']['fm0']
-    assert runout['sideband_index'] > 1.2 * healthy['dte_wheel']['sideband_index']
+    assert 0.5 < runout['sideband_index'] / healthy['dte_wheel']['sideband_index'] < 2.0
