@@ -10,6 +10,7 @@ the sensor parameters the bench recorded. It is the input of
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from gear_model.analysis import signals as an
 from gear_model.physics.parameters import ParameterError
@@ -107,6 +108,10 @@ def why_no_condition(time_s, input_speed_rpm, input_torque_nm):
     return oscillation(time_s, input_speed_rpm, input_torque_nm) or 'record longer at constant speed and load'
 
 
+#: Span of the running median of window means a plateau is judged on [s] (module's find_segments).
+PLATEAU_MEDIAN_S = 0.45
+
+
 def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, output_speed_rpm,
                   min_wheel_revolutions=3.0, settle_s=0.3, window_s=0.05, gap_times_s=()):
     """Steady plateaus of measured speed and torques.
@@ -119,7 +124,13 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     tolerance and more than 3 robust sd of its window means (the next step's
     onset) are dropped; plateaus shorter than
     ``min_wheel_revolutions``, slower than 30 rpm or whose drive train
-    oscillates (:func:`oscillation`) are not conditions.
+    oscillates (:func:`oscillation`) are not conditions. The window means are
+    judged through a centred running median over ``PLATEAU_MEDIAN_S``: it keeps
+    the edges of steps and ramps where they are, and a bench whose speed
+    scatters about a steady mean (a fluctuating brake torque behind a slow
+    speed loop: +-1 % of 450 rpm within 50 ms windows, measured on a drawn
+    bench with a 1 % brake fluctuation) stays one plateau instead of breaking
+    at every excursion.
 
     Parameters
     ----------
@@ -145,17 +156,19 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     if nwin < 1:
         return []
     means = np.array([c[:nwin * w].reshape(nwin, w).mean(axis=1) for c in cols]).T
+    span = 2 * int(round(PLATEAU_MEDIAN_S / window_s / 2.0)) + 1
+    judged = ndimage.median_filter(means, size=(span, 1), mode='nearest')
     starts = t[:nwin * w:w]
     gaps = np.sort(np.asarray(gap_times_s, dtype=float))
 
-    def steady(j, ref, scale, scatter=(0.0, 0.0, 0.0)):
-        return (abs(means[j, 0] - ref[0]) <= max(scale * max(3.0, 0.01 * abs(ref[0])), scatter[0])
-                and all(abs(means[j, i] - ref[i]) <= max(scale * max(0.25, 0.05 * abs(ref[i])), scatter[i])
+    def steady(values, ref, scale, scatter=(0.0, 0.0, 0.0)):
+        return (abs(values[0] - ref[0]) <= max(scale * max(3.0, 0.01 * abs(ref[0])), scatter[0])
+                and all(abs(values[i] - ref[i]) <= max(scale * max(0.25, 0.05 * abs(ref[i])), scatter[i])
                         for i in (1, 2)))
 
     runs, cur = [], [0]
     for j in range(1, nwin):
-        if steady(j, means[cur].mean(axis=0), 1.0) and \
+        if steady(judged[j], judged[cur].mean(axis=0), 1.0) and \
                 not np.any((gaps > starts[cur[0]]) & (gaps <= starts[j] + window_s)):
             cur.append(j)
         else:
@@ -172,7 +185,7 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
         # the plateau's own scatter of window means (a speed meter's counts alternating between two
         # values: +-0.8 rpm at 200 rpm) is no drift: 3 robust sd of it at least
         scatter = 3.0 * 1.4826 * np.median(np.abs(means[body] - ref), axis=0)
-        while len(body) > 2 and not steady(body[-1], ref, 0.25, scatter):
+        while len(body) > 2 and not steady(means[body[-1]], ref, 0.25, scatter):
             body.pop()                # the onset of the next step already drifts
         start, stop = starts[body[0]], starts[body[-1]] + w / fs
         sel = (t >= start) & (t < stop)
