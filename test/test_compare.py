@@ -145,17 +145,19 @@ def test_a_speed_meter_alternating_between_two_counts_is_a_steady_condition():
     assert len(segs) == 1 and segs[0].stop_s - segs[0].start_s > 5.5, segs
 
 
-def test_a_speed_scattering_about_a_steady_mean_is_one_condition_and_steps_stay_where_they_are():
+@pytest.mark.parametrize('share', [0.01, 0.03])
+def test_a_speed_scattering_about_a_steady_mean_is_one_condition_and_steps_stay_where_they_are(share):
     """A fluctuating brake behind a slow speed loop scatters the 50 ms window means by +-1 % of
     450 rpm (measured on a drawn bench with a 1 % brake fluctuation: the record broke into pieces and
-    the longest, 0.8 s, was the only condition). Judged through the running median it is one
-    plateau; the load step and the end of the ramp are found where they are."""
+    the longest, 0.8 s, was the only condition; at 3 % none was left). Judged through the running
+    median, with the record's own scatter allowed for, it is one plateau; the load step and the end
+    of the ramp are found where they are."""
     fs = 1000.0
     t = np.arange(int(8 * fs)) / fs
     rng = np.random.default_rng(3)
     scatter = np.repeat(rng.standard_normal(t.size // 25 + 1), 25)[:t.size]    # 25 ms correlation
-    speed = np.clip(t / 0.5, 0, 1) * 450.0 + 4.5 * scatter
-    torque = np.where(t < 4.5, 5.0, 10.0) * (1.0 + 0.01 * scatter)
+    speed = np.clip(t / 0.5, 0, 1) * 450.0 * (1.0 + share * scatter)
+    torque = np.where(t < 4.5, 5.0, 10.0) * (1.0 + share * scatter)
     segs = find_segments(t, speed, torque, torque * 37 / 21, speed * 21 / 37, settle_s=0.2)
     assert [round(s.input_torque_nm) for s in segs] == [5, 10], segs
     assert segs[0].start_s == pytest.approx(0.7, abs=0.1) and segs[0].stop_s == pytest.approx(4.5, abs=0.06)

@@ -7,6 +7,7 @@ the sensor parameters the bench recorded. It is the input of
 :mod:`gear_model.analysis.compare`, :mod:`gear_model.analysis.calibration` and
 :mod:`gear_model.analysis.diagnosis`.
 """
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -130,7 +131,10 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     scatters about a steady mean (a fluctuating brake torque behind a slow
     speed loop: +-1 % of 450 rpm within 50 ms windows, measured on a drawn
     bench with a 1 % brake fluctuation) stays one plateau instead of breaking
-    at every excursion.
+    at every excursion. Where the record's window means scatter more than the
+    tolerance allows for (3 % of the speed), 4 sd of that scatter as it
+    remains in the median (a robust sd from successive window means, which a
+    step or a ramp barely moves) are the tolerance.
 
     Parameters
     ----------
@@ -158,6 +162,10 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     means = np.array([c[:nwin * w].reshape(nwin, w).mean(axis=1) for c in cols]).T
     span = 2 * int(round(PLATEAU_MEDIAN_S / window_s / 2.0)) + 1
     judged = ndimage.median_filter(means, size=(span, 1), mode='nearest')
+    # the record's own scatter of window means (robust sd from successive differences, which a step
+    # or a ramp barely moves), as it remains in the median: 4 sd of it are no change of condition
+    noise = 1.4826 * np.median(np.abs(np.diff(means, axis=0)), axis=0) / math.sqrt(2.0) if nwin > 1 else 0 * means[0]
+    judged_scatter = 4.0 * 1.2533 * noise / math.sqrt(span)
     starts = t[:nwin * w:w]
     gaps = np.sort(np.asarray(gap_times_s, dtype=float))
 
@@ -168,7 +176,7 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
 
     runs, cur = [], [0]
     for j in range(1, nwin):
-        if steady(judged[j], judged[cur].mean(axis=0), 1.0) and \
+        if steady(judged[j], judged[cur].mean(axis=0), 1.0, judged_scatter) and \
                 not np.any((gaps > starts[cur[0]]) & (gaps <= starts[j] + window_s)):
             cur.append(j)
         else:
