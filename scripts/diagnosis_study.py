@@ -1,6 +1,6 @@
 """Calibrate -> diagnose study on drawn benches (the table in docs/diagnosis.md).
 
-Usage: ``python scripts/diagnosis_study.py OUT_DIR SEEDS [--rpm RPM]`` (SEEDS:
+Usage: ``python scripts/diagnosis_study.py OUT_DIR SEEDS [--rpm RPM] [--loads LOW,HIGH] [--brake-fluctuation SD]`` (SEEDS:
 comma-separated, e.g. ``11,12,13,14,15,16``), after ``source scripts/env.sh``.
 
 For each seed a bench is drawn away from config/models/paper.yaml
@@ -8,7 +8,9 @@ For each seed a bench is drawn away from config/models/paper.yaml
 (:data:`gear_bench.synthetic.drawn_bench.FORMS`: what the accelerometer responds to, the
 DAQ's sampling, whether a runout moves the contact, where a crack acts, where
 the drive loop closes); an odd seed runs one load (10 N m, 8 s), an even one two
-(5 then 10 N m, 4 s each), at 600 rpm or at the speed given with ``--rpm``. The
+(5 then 10 N m, 4 s each), at 600 rpm or at the speed given with ``--rpm``; with
+``--loads LOW,HIGH`` [N m] an odd seed runs LOW alone and an even one LOW then HIGH;
+``--brake-fluctuation SD`` sets the brake torque's relative sd instead of the drawn one. The
 paper model is calibrated on a healthy run, then diagnosed on seven runs:
 healthy, and each catalogue effect hidden at a drawn realistic magnitude,
 recordings starting at rest or rolling in turn. It prints one line per case and
@@ -56,10 +58,15 @@ def parameter_errors(truth, fitted, sd):
     return errors, z
 
 
-def run_bench(base, seed, out, rpm=600.0):
-    """Calibrate and diagnose one drawn bench; return a list of case records."""
+def run_bench(base, seed, out, rpm=600.0, loads=None, brake_fluctuation=None):
+    """Calibrate and diagnose one drawn bench (``loads``: (low, high) [N m], module docstring); return
+    a list of case records."""
     draw = draw_bench(base, seed)
-    ops = [(rpm, 5.0, 4.0), (rpm, 10.0, 4.0)] if seed % 2 == 0 else [(rpm, 10.0, 8.0)]
+    if brake_fluctuation is not None:
+        draw.sensor_parameters['brake']['torque_fluctuation'] = brake_fluctuation
+    low, high = loads or (5.0, 10.0)
+    single = low if loads else 10.0
+    ops = [(rpm, low, 4.0), (rpm, high, 4.0)] if seed % 2 == 0 else [(rpm, single, 8.0)]
     bag = '%s/b%d_calibration' % (out, seed)
     record(bag, base, draw, ops, seed=seed * 100)
     started = time.perf_counter()
@@ -136,6 +143,18 @@ def main(argv):
         i = argv.index('--rpm')
         rpm = float(argv[i + 1])
         argv = argv[:i] + argv[i + 2:]
+    loads = None
+    if '--loads' in argv:
+        i = argv.index('--loads')
+        loads = tuple(float(v) for v in argv[i + 1].split(','))
+        argv = argv[:i] + argv[i + 2:]
+        if len(loads) != 2:
+            sys.exit('--loads LOW,HIGH: two loads [N m], e.g. 2,20 (got %s)' % ','.join('%g' % v for v in loads))
+    brake_fluctuation = None
+    if '--brake-fluctuation' in argv:
+        i = argv.index('--brake-fluctuation')
+        brake_fluctuation = float(argv[i + 1])
+        argv = argv[:i] + argv[i + 2:]
     if len(argv) != 3:
         sys.exit(__doc__)
     if os.path.exists(argv[1]):
@@ -144,7 +163,7 @@ def main(argv):
     base = GearPairModel.from_yaml(default_model_path())
     cases = []
     for seed in (int(s) for s in argv[2].split(',')):
-        cases += run_bench(base, seed, argv[1], rpm)
+        cases += run_bench(base, seed, argv[1], rpm, loads, brake_fluctuation)
     summarize(cases)
 
 
