@@ -260,6 +260,40 @@ def test_input_shaft_compliance_adds_a_resonance(paper):
     assert np.ptp(flat) == 0.0                         # rigid shaft: input torque = drive torque
 
 
+@pytest.mark.parametrize('drive_loop', ['motor', 'pinion'])
+def test_the_speed_loop_s_share_of_the_shaft_mode_damping_matches_the_eigenvalues(paper, drive_loop):
+    """The damping a speed loop adds to the input-shaft mode (what the fitted damping_ratio holds
+    besides the shaft's own) against the eigenvalues of motor + pinion side on the shaft with the
+    loop's gain on the motor, fed back from the motor's or the pinion's speed; and the form sd
+    covers both places at the assumed highest bandwidth."""
+    from gear_model.effects.input_shaft_compliance import SPEED_LOOP_BANDWIDTH_MAX_HZ
+    eff = effects.get('input_shaft_compliance')(shaft_stiffness_n_m_per_rad=3000.0,
+                                                 motor_inertia_kg_m2=3e-3, damping_ratio=0.05)
+    model = paper.with_effect('input_shaft_compliance', **eff.params)
+    spec = model.build_spec(5.0, RPM)
+    i_m, i_p, k_s = 3e-3, eff.pinion_side_inertia_kg_m2(spec), 3000.0
+    c_s = spec.shaft_damping_n_m_s_per_rad
+
+    def mode_damping(gain):
+        m = np.diag([i_m, i_p])
+        k = k_s * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        c = c_s * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        c[0, 0 if drive_loop == 'motor' else 1] += gain
+        a = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(m, k), -np.linalg.solve(m, c)]])
+        lam = max(np.linalg.eigvals(a), key=lambda v: v.imag)
+        return -lam.real / abs(lam)
+
+    assert mode_damping(0.0) == pytest.approx(0.05, rel=1e-3)
+    for hz in (10.0, 40.0):
+        gain = 2.0 * (2.0 * math.pi * hz) * (i_m + i_p)
+        added = eff.loop_damping_ratio(spec, hz, drive_loop)
+        assert added == pytest.approx(mode_damping(gain) - 0.05, rel=0.05)
+        assert (added > 0.0) == (drive_loop == 'motor')
+    sd = eff.form_uncertainty(spec)['damping_ratio']
+    assert 2.0 * sd == pytest.approx(eff.loop_damping_ratio(spec, SPEED_LOOP_BANDWIDTH_MAX_HZ, 'motor')
+                                     - eff.loop_damping_ratio(spec, SPEED_LOOP_BANDWIDTH_MAX_HZ, 'pinion'))
+
+
 def test_backlash_and_thermal_backlash_shift_the_mean_dte(paper):
     spec = paper.build_spec(10.0, RPM)
     with_bl = simulate(paper, 0.1, RPM, 10.0)

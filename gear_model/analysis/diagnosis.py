@@ -765,8 +765,10 @@ class _Judge:
         fitted = _with_chain(model, chain, judged['forms'])
         return Candidate(
             kind=hypothesis.kind, name=hypothesis.name, parameters=_reported(hypothesis, own),
-            uncertainty=_with_form_floor(fit.uncertainty, fit.values, hypothesis.free,
-                                         problem.settings['tolerance']['dte']), nuisance=nuisance,
+            uncertainty=_with_bench_forms(_with_form_floor(fit.uncertainty, fit.values, hypothesis.free,
+                                                           problem.settings['tolerance']['dte']),
+                                          hypothesis, model, problem.comparison.spans['full'][0]),
+            nuisance=nuisance,
             nuisance_uncertainty={p.name: fit.uncertainty.get(p.name) for p in problem.nuisance},
             error_before=self.before, error_after=after,
             explained_fraction=_explained(null.evaluation.chi2, after_eval.chi2, null.evaluation.dof),
@@ -862,6 +864,20 @@ def _with_form_floor(uncertainty, values, free, tolerance):
         if sd is not None and p.kind not in ('integer', 'form'):
             sd = max(sd, tolerance if p.kind == 'phase' else tolerance * abs(values[p.name]))
         out[p.name] = sd
+    return out
+
+
+def _with_bench_forms(uncertainty, hypothesis, model, segment):
+    """The sd with the effect's :meth:`~gear_model.effects.base.Effect.form_uncertainty` added in
+    quadrature: what forms of the bench the DAQ cannot tell apart leave open (e.g. where the speed
+    loop closes, for a shaft mode's damping)."""
+    if hypothesis.kind != 'effect':
+        return uncertainty
+    spec = model.build_spec(segment.input_torque_nm, segment.pinion_speed_rpm)
+    out = dict(uncertainty)
+    for name, form_sd in model.effect(hypothesis.name).form_uncertainty(spec).items():
+        if out.get(name) is not None:
+            out[name] = math.hypot(out[name], form_sd)
     return out
 
 

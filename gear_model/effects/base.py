@@ -186,6 +186,12 @@ class Effect:
         if self.mesh_switch is None:
             raise NotImplementedError('effect {} must implement apply(spec)'.format(self.name))
 
+    def form_uncertainty(self, spec) -> dict:
+        """``{parameter: sd}`` [its unit] a fitted value carries from forms of the bench that the DAQ
+        cannot tell apart (``spec``: a PlantSpec built with this effect). The diagnosis adds it to
+        the fit's sd. Override where such a form exists; default: none."""
+        return {}
+
     def __eq__(self, other):
         return type(self) is type(other) and self._params == other._params
 

@@ -3,6 +3,10 @@ import math
 
 from gear_model.effects.base import Effect, EffectParameter
 
+#: ASSUMED: the highest bandwidth of the bench's speed loop [Hz] (a PLC servo speed loop, 10-40 Hz), with
+#: a critically damped PI, gain 2 omega_c J on the drive train's inertia J (as the bench plant's loop).
+SPEED_LOOP_BANDWIDTH_MAX_HZ = 40.0
+
 
 class InputShaftCompliance(Effect):
     """Extra torsional DOF motor_angle between the drive torque and the pinion.
@@ -23,6 +27,13 @@ class InputShaftCompliance(Effect):
     frequency, not I_m. The diagnosis therefore fits I_m with the datasheet's value as
     a prior (3e-3 kg m^2, 40 % sd: rotor inertia x 25 plus a reducer of 0.5-3e-3), so that
     k_s comes out of the mode frequency within the prior's share of the sum (~5 %).
+
+    The fitted ``damping_ratio`` is the mode's damping as the bag shows it, which holds the
+    bench's speed loop's share (:meth:`loop_damping_ratio`): the replay's loop holds the
+    drive train's rigid-body angle and leaves the mode alone, the bench's does not. Closed on
+    the pinion, across the shaft, the loop takes damping off the mode (up to ~0.1 at 40 Hz:
+    measured on drawn benches, fitted 0.017 for 0.081), closed on the motor it adds a little.
+    The DAQ cannot tell where it closes, so that span is the damping's :meth:`form_uncertainty`.
     """
 
     name = 'input_shaft_compliance'
@@ -56,6 +67,28 @@ class InputShaftCompliance(Effect):
         i_p = self.pinion_side_inertia_kg_m2(spec)
         return math.sqrt(p['shaft_stiffness_n_m_per_rad'] * (
             1.0 / p['motor_inertia_kg_m2'] + 1.0 / i_p)) / (2.0 * math.pi)
+
+    def loop_damping_ratio(self, spec, loop_bandwidth_hz, drive_loop):
+        """Damping ratio a speed loop of ``loop_bandwidth_hz`` adds to the shaft mode [-].
+
+        Its proportional gain ``K = 2 omega_c (I_m + I_p)`` acts on the motor, on the speed of the
+        motor (``drive_loop`` 'motor', collocated: ``+K (I_p / (I_m + I_p))^2``) or of the pinion
+        ('pinion': ``-K I_m I_p / (I_m + I_p)^2``, across the shaft), over the mode's
+        ``2 sqrt(k_s I_r)``.
+        """
+        p = self.params
+        i_m, k_s = p['motor_inertia_kg_m2'], p['shaft_stiffness_n_m_per_rad']
+        i_p = self.pinion_side_inertia_kg_m2(spec)
+        gain = 2.0 * (2.0 * math.pi * loop_bandwidth_hz) * (i_m + i_p)
+        share = (i_p / (i_m + i_p)) ** 2 if drive_loop == 'motor' else -i_m * i_p / (i_m + i_p) ** 2
+        return gain * share / (2.0 * math.sqrt(k_s * i_m * i_p / (i_m + i_p)))
+
+    def form_uncertainty(self, spec):
+        """The damping's sd from where the bench's speed loop closes (class docstring): half the span
+        between the loop at :data:`SPEED_LOOP_BANDWIDTH_MAX_HZ` on the pinion and on the motor."""
+        span = (self.loop_damping_ratio(spec, SPEED_LOOP_BANDWIDTH_MAX_HZ, 'motor')
+                - self.loop_damping_ratio(spec, SPEED_LOOP_BANDWIDTH_MAX_HZ, 'pinion'))
+        return {'damping_ratio': 0.5 * span}
 
     def apply(self, spec):
         """Switch on the motor DOF with its inertia, stiffness and damping."""
