@@ -46,8 +46,9 @@ class InputShaftCompliance(Effect):
         'shaft_stiffness_n_m_per_rad': EffectParameter('N m/rad', 2.0e3, 1.0, 1e7,
                                                        'torsional stiffness coupling + shaft',
                                                        search=(2e2, 2e5)),
+        # searched down to 0.002: a loop closed on the pinion leaves the mode that little (class docstring)
         'damping_ratio': EffectParameter('-', 0.05, 0.0, 1.0, 'damping ratio of the shaft mode',
-                                         search=(0.01, 0.5)),
+                                         search=(0.002, 0.5)),
     }
     signature = ('a new torsional resonance f_s = sqrt(k_s (1/I_m + 1/I_p)) / 2pi: mesh harmonics '
                  'near f_s are amplified in DTE, acceleration and the input torque; a pinion-side '
