@@ -132,9 +132,9 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     speed loop: +-1 % of 450 rpm within 50 ms windows, measured on a drawn
     bench with a 1 % brake fluctuation) stays one plateau instead of breaking
     at every excursion. Where the record's window means scatter more than the
-    tolerance allows for (3 % of the speed), 4 sd of that scatter as it
-    remains in the median (a robust sd from successive window means, which a
-    step or a ramp barely moves) are the tolerance.
+    tolerance allows (a speed scattering by 3 %), the tolerance is 4 sd of that
+    scatter as it remains in the median (a robust sd from successive window
+    means, which a step or a ramp barely moves).
 
     Parameters
     ----------
@@ -164,7 +164,8 @@ def find_segments(time_s, input_speed_rpm, input_torque_nm, output_torque_nm, ou
     judged = ndimage.median_filter(means, size=(span, 1), mode='nearest')
     # the record's own scatter of window means (robust sd from successive differences, which a step
     # or a ramp barely moves), as it remains in the median: 4 sd of it are no change of condition
-    noise = 1.4826 * np.median(np.abs(np.diff(means, axis=0)), axis=0) / math.sqrt(2.0) if nwin > 1 else 0 * means[0]
+    noise = (1.4826 * np.median(np.abs(np.diff(means, axis=0)), axis=0) / math.sqrt(2.0) if nwin > 1
+             else np.zeros(means.shape[1]))
     judged_scatter = 4.0 * 1.2533 * noise / math.sqrt(span)
     starts = t[:nwin * w:w]
     gaps = np.sort(np.asarray(gap_times_s, dtype=float))
