@@ -137,24 +137,20 @@ def summarize(cases):
                                                     max(c['seconds'] for c in cases)))
 
 
+def _option(argv, name, parse, default=None):
+    """(value of ``name VALUE`` in ``argv`` parsed, else ``default``; argv without the pair)."""
+    if name not in argv:
+        return default, argv
+    i = argv.index(name)
+    return parse(argv[i + 1]), argv[:i] + argv[i + 2:]
+
+
 def main(argv):
-    rpm = 600.0
-    if '--rpm' in argv:
-        i = argv.index('--rpm')
-        rpm = float(argv[i + 1])
-        argv = argv[:i] + argv[i + 2:]
-    loads = None
-    if '--loads' in argv:
-        i = argv.index('--loads')
-        loads = tuple(float(v) for v in argv[i + 1].split(','))
-        argv = argv[:i] + argv[i + 2:]
-        if len(loads) != 2:
-            sys.exit('--loads LOW,HIGH: two loads [N m], e.g. 2,20 (got %s)' % ','.join('%g' % v for v in loads))
-    brake_fluctuation = None
-    if '--brake-fluctuation' in argv:
-        i = argv.index('--brake-fluctuation')
-        brake_fluctuation = float(argv[i + 1])
-        argv = argv[:i] + argv[i + 2:]
+    rpm, argv = _option(argv, '--rpm', float, 600.0)
+    loads, argv = _option(argv, '--loads', lambda v: tuple(float(x) for x in v.split(',')))
+    if loads is not None and len(loads) != 2:
+        sys.exit('--loads LOW,HIGH: two loads [N m], e.g. 2,20 (got %s)' % ','.join('%g' % v for v in loads))
+    brake_fluctuation, argv = _option(argv, '--brake-fluctuation', float)
     if len(argv) != 3:
         sys.exit(__doc__)
     if os.path.exists(argv[1]):

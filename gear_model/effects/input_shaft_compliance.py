@@ -69,6 +69,12 @@ class InputShaftCompliance(Effect):
         return math.sqrt(p['shaft_stiffness_n_m_per_rad'] * (
             1.0 / p['motor_inertia_kg_m2'] + 1.0 / i_p)) / (2.0 * math.pi)
 
+    def critical_damping_n_m_s_per_rad(self, spec):
+        """``2 sqrt(k_s I_r)``, ``I_r = I_m I_p / (I_m + I_p)``: the shaft mode's critical damping [N m s/rad]."""
+        p = self.params
+        i_m, i_p = p['motor_inertia_kg_m2'], self.pinion_side_inertia_kg_m2(spec)
+        return 2.0 * math.sqrt(p['shaft_stiffness_n_m_per_rad'] * i_m * i_p / (i_m + i_p))
+
     def loop_damping_ratio(self, spec, loop_bandwidth_hz, drive_loop):
         """Damping ratio a speed loop of ``loop_bandwidth_hz`` adds to the shaft mode [-].
 
@@ -77,12 +83,10 @@ class InputShaftCompliance(Effect):
         ('pinion': ``-K I_m I_p / (I_m + I_p)^2``, across the shaft), over the mode's
         ``2 sqrt(k_s I_r)``.
         """
-        p = self.params
-        i_m, k_s = p['motor_inertia_kg_m2'], p['shaft_stiffness_n_m_per_rad']
-        i_p = self.pinion_side_inertia_kg_m2(spec)
+        i_m, i_p = self.params['motor_inertia_kg_m2'], self.pinion_side_inertia_kg_m2(spec)
         gain = 2.0 * (2.0 * math.pi * loop_bandwidth_hz) * (i_m + i_p)
         share = (i_p / (i_m + i_p)) ** 2 if drive_loop == 'motor' else -i_m * i_p / (i_m + i_p) ** 2
-        return gain * share / (2.0 * math.sqrt(k_s * i_m * i_p / (i_m + i_p)))
+        return gain * share / self.critical_damping_n_m_s_per_rad(spec)
 
     def form_uncertainty(self, spec):
         """The damping's sd from where the bench's speed loop closes (class docstring): half the span
@@ -94,12 +98,9 @@ class InputShaftCompliance(Effect):
     def apply(self, spec):
         """Switch on the motor DOF with its inertia, stiffness and damping."""
         p = self.params
-        i_m, k_s = p['motor_inertia_kg_m2'], p['shaft_stiffness_n_m_per_rad']
-        i_p = self.pinion_side_inertia_kg_m2(spec)
-        spec.motor_inertia_kg_m2 = i_m
-        spec.shaft_stiffness_n_m_per_rad = k_s
-        spec.shaft_damping_n_m_s_per_rad = 2.0 * p['damping_ratio'] * math.sqrt(
-            k_s * i_m * i_p / (i_m + i_p))
+        spec.shaft_damping_n_m_s_per_rad = p['damping_ratio'] * self.critical_damping_n_m_s_per_rad(spec)
+        spec.motor_inertia_kg_m2 = p['motor_inertia_kg_m2']
+        spec.shaft_stiffness_n_m_per_rad = p['shaft_stiffness_n_m_per_rad']
 
 
 EFFECT = InputShaftCompliance
