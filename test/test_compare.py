@@ -205,6 +205,42 @@ def test_compare_command_json_report_and_history(runout_bag, tmp_path):
     assert '+pinion_runout' in (tmp_path / 'report' / 'report.md').read_text()
 
 
+def test_an_acceleration_error_is_reported_only_where_the_accelerometer_did_not_clip(model, tmp_path):
+    # the DAQ's range at +-3 g: the accelerometer clips at 12 N m (9 % of its samples on the rails,
+    # measured), not at 2 N m. A clipped acceleration is left out of the comparison, so an error of
+    # it would be the clipping's (bench 75 of the 800 rpm study: "it raises compare's acceleration
+    # error 94.6 -> 105 m/s^2" of a runout fitted to a clipped 20 N m bag)
+    bag = tmp_path / 'clipped'
+    synthesize_bag(bag, model, [(600.0, 2.0, 2.5), (600.0, 12.0, 2.5)], seed=4, start='rolling',
+                   sensor_parameters={'accelerometer': {'adc_range_v': 0.3}})
+    measurement = load_measurement(bag)
+    assert [measurement.accel_saturation(s)[0] > 1e-2 for s in measurement.segments] == [False, True]
+    out = subprocess.run([sys.executable, '-m', 'gear_bench.cli', 'compare', str(bag), '--json', '--report',
+                          str(tmp_path / 'report')], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    low, high = doc['conditions']
+    assert high['accel_rms_error_m_s2'] is None and low['accel_rms_error_m_s2'] > 0.0
+    assert doc['accel_rms_error_m_s2'] == pytest.approx(low['accel_rms_error_m_s2'], rel=1e-12)
+    assert doc['history'][0]['accel_rms_error_m_s2'] == pytest.approx(low['accel_rms_error_m_s2'], rel=1e-12)
+    report = (tmp_path / 'report' / 'report.md').read_text()
+    assert re.search(r'\| 600 rpm, 12\.\d\d N m \|.*\| n/a \|$', report, re.M), report
+    table = subprocess.run([sys.executable, '-m', 'gear_bench.cli', 'compare', str(bag)], capture_output=True,
+                           text=True, timeout=120)
+    assert re.search(r'^600 rpm 12\.\d\d N m .* n/a$', table.stdout, re.M), table.stdout
+    # the diagnosis's error figures (error_before / error_after, what "raises compare's error" weighs)
+    # are compare's: the acceleration's over the unclipped condition alone, none with every one clipped
+    from gear_model.analysis.diagnosis import _errors
+    from gear_model.analysis.residual import Comparison
+    from gear_model.analysis.calibration import CALIBRATION_TOLERANCE
+    chain = MeasurementChain.from_mapping(measurement.sensor_parameters)
+    comparison = Comparison(measurement, model, chain, CALIBRATION_TOLERANCE, accel_gain_sd=0.0)
+    evaluation = comparison.evaluate(model)[0]
+    targets = comparison.targets['full']
+    assert _errors(evaluation, targets)['accel_rms_m_s2'] == pytest.approx(evaluation.rms_error('accel', 0), rel=1e-12)
+    assert 'accel_rms_m_s2' not in _errors(evaluation, targets[1:]) and 'dte_rms_m' in _errors(evaluation, targets[1:])
+
+
 def test_compare_command_bad_input_is_one_line(tmp_path):
     out = subprocess.run([sys.executable, '-m', 'gear_bench.cli', 'compare', str(tmp_path), '--add', 'nope'],
                          capture_output=True, text=True, timeout=60)

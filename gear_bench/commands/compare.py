@@ -80,10 +80,10 @@ def _table(doc):
     for c in doc['conditions']:
         maxes = ['%16s' % 'n/a', '%10s' % 'n/a'] if c['max_dte_measured_m'] is None else [
             '%16.4e' % c['max_dte_measured_m'], '%10.4e' % c['max_dte_model_m']]
-        lines.append('%-20s %15.3e %10.3e %10.2e %s %s %s %21.3e' % (
+        lines.append('%-20s %15.3e %10.3e %10.2e %s %s %s %s' % (
             '%.0f rpm %.2f N m' % (c['pinion_speed_rpm'], c['input_torque_nm']), c['dte_rms_error_m'],
             c['dte_rms_measured_m'], c['floor_dte_residual_rms_m'], maxes[0], maxes[1],
-            _pct(c['max_dte_error_pct'], 8), c['accel_rms_error_m_s2']))
+            _pct(c['max_dte_error_pct'], 8), '%21s' % _cell(c['accel_rms_error_m_s2'], '%.3e')))
     for c in doc['conditions']:
         top = sorted(c['orders'], key=lambda o: -o['residual_energy_fraction'])[:5]
         lines.append('  %.0f rpm %.2f N m largest residual orders: %s' % (
@@ -142,10 +142,10 @@ def _report_head(doc):
         '| condition | DTE RMS error [m] | measured [m] | floor [m] | max DTE measured [m] | model [m] | '
         'error [%] | accel RMS error [m/s^2] |', '|---|---|---|---|---|---|---|---|']
     for c in doc['conditions']:
-        md.append('| %.0f rpm, %.2f N m | %.3e | %.3e | %.2e | %s | %s | %s | %.3e |' % (
+        md.append('| %.0f rpm, %.2f N m | %.3e | %.3e | %.2e | %s | %s | %s | %s |' % (
             c['pinion_speed_rpm'], c['input_torque_nm'], c['dte_rms_error_m'], c['dte_rms_measured_m'],
             c['floor_dte_residual_rms_m'], _cell(c['max_dte_measured_m'], '%.4e'), _cell(c['max_dte_model_m'], '%.4e'),
-            _cell(c['max_dte_error_pct'], '%+.1f'), c['accel_rms_error_m_s2']))
+            _cell(c['max_dte_error_pct'], '%+.1f'), _cell(c['accel_rms_error_m_s2'], '%.3e')))
     return md + ['', '## In words', ''] + ['- ' + w for w in doc['summary']]
 
 
@@ -221,9 +221,9 @@ def _report_history(md, directory, doc):
            '| step | effects | DTE RMS error [m] | max-DTE error [%] | accel RMS error [m/s^2] |',
            '|---|---|---|---|---|']
     for h in doc['history']:
-        md.append('| %s | %s | %.3e | %s | %.3e |' % (h['step'], ', '.join(h['effects']), h['dte_rms_error_m'],
-                                                      _cell(h['max_dte_error_pct'], '%.1f'),
-                                                      h['accel_rms_error_m_s2']))
+        md.append('| %s | %s | %.3e | %s | %s |' % (h['step'], ', '.join(h['effects']), h['dte_rms_error_m'],
+                                                   _cell(h['max_dte_error_pct'], '%.1f'),
+                                                   _cell(h['accel_rms_error_m_s2'], '%.3e')))
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.semilogy([h['step'] for h in doc['history']], [h['dte_rms_error_m'] for h in doc['history']], 'o-')
     floor = max(c['floor_dte_residual_rms_m'] for c in doc['conditions'])

@@ -91,9 +91,10 @@ def _record(args, scenario, bag, what):
 def _history_table(rows):
     lines = ['%-34s %16s %14s %20s' % ('step', 'DTE RMS err [m]', 'max DTE err [%]', 'accel RMS err [m/s^2]')]
     for r in rows:
-        lines.append('%-34s %16.3e %14s %20.3e' % (r['step'], r['dte_rms_error_m'], 'n/a' if r['max_dte_error_pct']
-                                                    is None else '%.1f' % r['max_dte_error_pct'],
-                                                    r['accel_rms_error_m_s2']))
+        lines.append('%-34s %16.3e %14s %20s' % (r['step'], r['dte_rms_error_m'], 'n/a' if r['max_dte_error_pct']
+                                                  is None else '%.1f' % r['max_dte_error_pct'],
+                                                  'n/a' if r['accel_rms_error_m_s2'] is None
+                                                  else '%.3e' % r['accel_rms_error_m_s2']))
     return '\n'.join(lines)
 
 

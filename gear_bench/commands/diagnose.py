@@ -37,10 +37,12 @@ def _table(result):
     """Terminal table: conditions, ranked candidates, verdict."""
     lines = ['conditions (model with its nuisances fitted):']
     for c in result.conditions:
-        lines.append('  %6.0f rpm %6.2f N m  DTE RMS error %.3e m (floor %.3e m), accel RMS error %.3e m/s^2 '
-                     '(floor %.3e m/s^2), residual / floor %.2f' % (
+        accel = 'not compared (the accelerometer is saturated)' if c['accel_rms_error_m_s2'] is None else \
+            '%.3e m/s^2 (floor %.3e m/s^2)' % (c['accel_rms_error_m_s2'], c['accel_floor_m_s2'])
+        lines.append('  %6.0f rpm %6.2f N m  DTE RMS error %.3e m (floor %.3e m), accel RMS error %s, '
+                     'residual / floor %.2f' % (
                          c['pinion_speed_rpm'], c['input_torque_nm'], c['dte_rms_error_m'], c['dte_floor_m'],
-                         c['accel_rms_error_m_s2'], c['accel_floor_m_s2'], c['residual_to_floor_ratio']))
+                         accel, c['residual_to_floor_ratio']))
     lines.append('candidates (ranked by evidence: delta BIC = chi2 removed - k ln N):')
     lines.append('  %-4s %-12s %-24s %10s %3s %12s %12s  parameters' % (
         'rank', 'kind', 'name', 'delta BIC', 'k', 'DTE before', 'DTE after'))

@@ -170,7 +170,8 @@ def _condition(comparison, evaluation, index, detail, dte_mean_known):
         'dte_mean_known': bool(dte_mean_known),
         'dte_mean_measured_m': sig.dte_mean_m if dte_mean_known else None,
         'max_dte_measured_m': max_meas,
-        'accel_rms_error_m_s2': evaluation.rms_error('accel', index),
+        # None where the accelerometer clips: its acceleration is not compared (ConditionTarget.accel_used)
+        'accel_rms_error_m_s2': evaluation.rms_error('accel', index) if t.accel_used else None,
         'accel_rms_measured_m_s2': _rms([sig.spectra['accel', 'pinion'], sig.spectra['accel', 'wheel']]),
         'accel_rms_model_m_s2': _rms([model['accel', 'pinion'], model['accel', 'wheel']]),
         'floor_dte_residual_rms_m': floor, 'floor_accel_residual_rms_m_s2': accel_floor,
@@ -248,9 +249,10 @@ class CompareResult:
 
     @property
     def accel_rms_error_m_s2(self):
-        """RMS over the conditions of their acceleration RMS errors [m/s^2]."""
-        e = [c.metrics['accel_rms_error_m_s2'] for c in self.conditions]
-        return float(np.sqrt(np.mean(np.square(e)))) if e else float('nan')
+        """RMS over the conditions that compare the acceleration of their acceleration RMS errors [m/s^2];
+        None when the accelerometer clips in every condition."""
+        e = [c.metrics['accel_rms_error_m_s2'] for c in self.conditions if c.metrics['accel_rms_error_m_s2'] is not None]
+        return float(np.sqrt(np.mean(np.square(e)))) if e else None
 
     @property
     def max_dte_error_pct(self):

@@ -440,19 +440,35 @@ def _within_prior(parameter):
     return replace(parameter, lower=max(parameter.lower, lo), upper=min(parameter.upper, hi))
 
 
-def _errors(evaluation, n):
-    """compare's figures of an evaluation: DTE and acceleration RMS errors, RMS over the conditions."""
-    return {'dte_rms_m': float(np.sqrt(np.mean([evaluation.rms_error('dte', i) ** 2 for i in range(n)]))),
-            'accel_rms_m_s2': float(np.sqrt(np.mean([evaluation.rms_error('accel', i) ** 2 for i in range(n)])))}
+#: compare's two errors: key -> the signal it is of.
+_ERROR_SIGNALS = (('dte_rms_m', 'dte'), ('accel_rms_m_s2', 'accel'))
+
+
+def _compared(targets, signal):
+    """Indices of the conditions whose ``signal`` is compared (not a saturated accelerometer's)."""
+    return [i for i, t in enumerate(targets) if signal != 'accel' or t.accel_used]
+
+
+def _errors(evaluation, targets):
+    """compare's figures of an evaluation: DTE and acceleration RMS errors, RMS over the conditions that
+    compare the signal (no acceleration error when the accelerometer clips in every condition)."""
+    out = {}
+    for key, signal in _ERROR_SIGNALS:
+        used = _compared(targets, signal)
+        if used:
+            out[key] = float(np.sqrt(np.mean([evaluation.rms_error(signal, i) ** 2 for i in used])))
+    return out
 
 
 def _floors(comparison):
-    """The noise floors of compare's two errors, RMS over the conditions."""
+    """The noise floors of compare's two errors, RMS over the same conditions as :func:`_errors`."""
+    targets = comparison.targets['full']
     out = {}
-    for key, signal in (('dte_rms_m', 'dte'), ('accel_rms_m_s2', 'accel')):
-        per = [0.5 * sum(float(np.sum(t.noise[signal, s])) for s in ('pinion', 'wheel'))
-               for t in comparison.targets['full']]
-        out[key] = math.sqrt(float(np.mean(per)))
+    for key, signal in _ERROR_SIGNALS:
+        used = _compared(targets, signal)
+        if used:
+            out[key] = math.sqrt(float(np.mean([0.5 * sum(float(np.sum(targets[i].noise[signal, s]))
+                                                          for s in ('pinion', 'wheel')) for i in used])))
     return out
 
 
@@ -564,7 +580,7 @@ def diagnose(measurement, model, chain, hypotheses=None, fit_wheel_revolutions=F
     null = _fit_null(problem)
     if hypotheses is None:
         hypotheses = effect_hypotheses(model) + [recalibration_hypothesis(model, chain)]
-    candidates, replays = _candidates(problem, hypotheses, null, _errors(base_eval, len(comparison.spans['full'])),
+    candidates, replays = _candidates(problem, hypotheses, null, _errors(base_eval, comparison.targets['full']),
                                       _workers(workers))
     verdict = _verdict_of(candidates, null, comparison, settings)
     return _diagnosis(measurement, problem, base_eval, null, candidates, verdict, comparison.n_replays + replays)
@@ -584,7 +600,7 @@ def _candidates(problem, hypotheses, null, before, workers):
     comparison = problem.comparison
     swept, replays = _sweep(problem, hypotheses, null, workers)
     refined = _chosen_for_refinement(swept, null)
-    judge = _Judge(problem, null, before, _floors(comparison), len(comparison.spans['full']))
+    judge = _Judge(problem, null, before, _floors(comparison))
     chosen = [item for item in swept if item[1].name in refined]
     results, forked = _in_workers(_refine_task, dict(judge=judge, chosen=chosen), len(chosen), workers)
     candidates = [c for c, _ in results] + [judge.swept(h, values, cost, n_sweep)
@@ -712,8 +728,8 @@ def _chosen_for_refinement(swept, null):
 class _Judge:
     """Turns swept or refined hypotheses into Candidates, with the evidence the verdict weighs."""
 
-    def __init__(self, problem, null, before, floors, n_cond):
-        self.problem, self.null, self.before, self.floors, self.n_cond = problem, null, before, floors, n_cond
+    def __init__(self, problem, null, before, floors):
+        self.problem, self.null, self.before, self.floors = problem, null, before, floors
         comparison = problem.comparison
         self.window_null_cost = problem.residual(None, 'window').total_cost(problem.centres())
         self.n_window = comparison.evaluate(problem.model, span='window')[0].dof
@@ -742,7 +758,7 @@ class _Judge:
         after_eval = problem.comparison.evaluate(model, chain)[0]
         k = _n_parameters(hypothesis)
         delta_bic = null.cost - (fit.cost + fit.prior_cost) - k * math.log(null.n_data)
-        after = _errors(after_eval, self.n_cond)
+        after = _errors(after_eval, problem.comparison.targets['full'])
         families = family_chi2(after_eval, problem.comparison)
         labels = _labels(hypothesis)
         signature_null, signature_after = _excess(null.families, labels), _excess(families, labels)
@@ -1032,7 +1048,8 @@ def _condition_row(comparison, base_eval, null_eval, i):
             'start_s': seg.start_s, 'duration_s': seg.stop_s - seg.start_s,
             'n_pinion_revolutions': sig.n_revolutions('pinion'), 'n_wheel_revolutions': sig.n_revolutions('wheel'),
             'dte_rms_error_m': base_eval.rms_error('dte', i), 'dte_floor_m': noise_dte,
-            'accel_rms_error_m_s2': base_eval.rms_error('accel', i), 'accel_floor_m_s2': noise_acc,
+            'accel_rms_error_m_s2': base_eval.rms_error('accel', i) if t.accel_used else None,
+            'accel_floor_m_s2': noise_acc,
             'residual_to_floor_ratio': math.sqrt(null_eval.chi2_of(i) / null_eval.dof_of(i))}
 
 
@@ -1069,9 +1086,11 @@ def _evidence(candidate, hypotheses, comparison):
     else:
         words = ['fitted %s' % fitted,
                  'delta BIC %.1f for %d parameter(s) (%.0f %% of the residual above the floor removed); DTE RMS '
-                 'error %.3g -> %.3g m, acceleration %.3g -> %.3g m/s^2' % (
+                 'error %.3g -> %.3g m, %s' % (
                      c.delta_bic, c.n_parameters, 100 * c.explained_fraction, c.error_before['dte_rms_m'],
-                     c.error_after['dte_rms_m'], c.error_before['accel_rms_m_s2'], c.error_after['accel_rms_m_s2'])]
+                     c.error_after['dte_rms_m'], 'acceleration %.3g -> %.3g m/s^2' % (
+                         c.error_before['accel_rms_m_s2'], c.error_after['accel_rms_m_s2'])
+                     if 'accel_rms_m_s2' in c.error_before else 'acceleration not compared (saturated)')]
         j = c.judged
         words.append('%.0f %% of its signature\'s excess explained (%s, %.0f %% of the whole excess)' % (
             100 * j['signature_explained'], ', '.join(j['signature_families']), 100 * j['signature_share']))
@@ -1117,11 +1136,11 @@ def _why_not(candidate):
 def _summary(comparison, null_eval, families, verdict, measurement):
     """Where the residual is (families), the floor, and the verdict."""
     lines = []
-    for i, seg in enumerate(comparison.spans['full']):
-        lines.append('%s: DTE RMS error %.3g m, acceleration %.3g m/s^2 (model with its nuisances fitted); '
-                     'residual / floor %.2f' % (seg.label, null_eval.rms_error('dte', i),
-                                                null_eval.rms_error('accel', i),
-                                                math.sqrt(null_eval.chi2_of(i) / null_eval.dof_of(i))))
+    for i, (seg, target) in enumerate(zip(comparison.spans['full'], comparison.targets['full'])):
+        accel = 'acceleration %.3g m/s^2' % null_eval.rms_error('accel', i) if target.accel_used else \
+            'acceleration not compared (saturated)'
+        lines.append('%s: DTE RMS error %.3g m, %s (model with its nuisances fitted); residual / floor %.2f' % (
+            seg.label, null_eval.rms_error('dte', i), accel, math.sqrt(null_eval.chi2_of(i) / null_eval.dof_of(i))))
     above = [f for f in families if f['above_floor']]
     if above:
         lines.append('order families above the floor: ' + ', '.join(
