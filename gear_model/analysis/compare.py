@@ -249,8 +249,8 @@ class CompareResult:
 
     @property
     def accel_rms_error_m_s2(self):
-        """RMS over the conditions that compare the acceleration of their acceleration RMS errors [m/s^2];
-        None when the accelerometer clips in every condition."""
+        """RMS of the conditions' acceleration RMS errors, over those that compare the acceleration
+        [m/s^2]; None when the accelerometer clips in every condition."""
         e = [c.metrics['accel_rms_error_m_s2'] for c in self.conditions if c.metrics['accel_rms_error_m_s2'] is not None]
         return float(np.sqrt(np.mean(np.square(e)))) if e else None
 
