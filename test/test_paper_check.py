@@ -117,20 +117,24 @@ def test_benchmark_reports_rk4_and_matched_solve_ivp_side_by_side():
     assert 'added ns/sample' in text
 
 
-def test_benchmark_against_another_build_times_both_in_child_processes_and_names_a_bad_ref(tmp_path, capsys):
-    """A source tree given as REF (here this one: the ratio is one build against itself) is timed in its own
-    child process, alternating with this build; a REF that is neither a tree nor a git ref is refused."""
+def test_benchmark_against_another_build_times_both_in_one_child_chunk_by_chunk_and_names_a_bad_ref(tmp_path, capsys):
+    """A source tree given as REF (here this one: the ratio is one build against itself) is loaded next to this
+    build in each child process and their plants are timed chunk by chunk in turn; the ratio is the median
+    of neighbouring chunks' ratios, between its quartiles; a REF that is neither a tree nor a git ref is
+    refused."""
     tree = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(benchmark.__file__))))
     if not os.path.isdir(os.path.join(tree, 'config')):
         pytest.skip('gear_bench imported from an installed copy, not from a source tree: %s' % tree)
-    out = benchmark.compare_builds(tree, seconds=0.02, repeats=1, rounds=2)
-    assert [len(rows) for rows in out['runs'].values()] == [2, 2]
-    for rows in out['runs'].values():
-        assert all(r['paper_ns_per_sample'] > 0 and r['all_effects_ns_per_sample'] > r['paper_ns_per_sample'] * 0.5
-                   for r in rows)
-    assert os.path.realpath(out['runs'][tree][0]['gear_model']) == os.path.realpath(os.path.join(tree, 'gear_model'))
-    assert set(out['speed_ratio_this_over_reference']) == {'paper', 'all_effects'}
-    assert 'speed ratio' in benchmark.format_comparison(out)
+    out = benchmark.compare_builds(tree, seconds=0.02, repeats=2, rounds=2)
+    assert out['chunks_per_round'] == 2 and out['chunk_samples'] == 1000
+    for name in ('this build', tree):
+        assert os.path.realpath(out['gear_model'][name]) == os.path.realpath(os.path.join(tree, 'gear_model'))
+        ns = out['median_ns_per_sample'][name]
+        assert ns['paper'] > 0 and ns['all_effects'] > 0
+    for case in ('paper', 'all_effects'):
+        low, high = out['speed_ratio_quartiles'][case]
+        assert 0 < low <= out['speed_ratio_this_over_reference'][case] <= high
+    assert ('speed ratio' in benchmark.format_comparison(out)) and 'quartiles' in benchmark.format_comparison(out)
     parser = argparse.ArgumentParser()
     benchmark.add_arguments(parser)
     args = parser.parse_args(['--against', str(tmp_path / 'no-such-build'), '--seconds', '0.01'])

@@ -17,10 +17,11 @@ output. Measured:
 
 ``--against REF`` compares builds instead: this one and REF (a git ref of the
 repository in the working directory, or a source tree holding ``gear_model/``
-and ``config/``), each timed in its own child process
-(:mod:`gear_bench.commands.kernel_timing`), alternating ``--rounds`` times (the
-order flipped every round, so a change of the machine's load hits both), best of
-each; it prints the ratio and calls out a drop of more than ``DROP_LIMIT``.
+and ``config/``), both loaded in each of ``--rounds`` child processes
+(:mod:`gear_bench.commands.kernel_timing`), their plants advanced in turn chunk by
+chunk, so that a change of the machine's speed hits both; it prints the median
+speed ratio of neighbouring chunks with its quartiles and calls out a drop of more
+than ``DROP_LIMIT``.
 """
 from __future__ import annotations
 
@@ -208,46 +209,68 @@ def _source_tree(ref, workdir):
     return tree
 
 
-def _time_build(root, seconds, repeats):
-    """One child-process timing of the build whose gear_model/ lies in ``root``."""
+def _time_builds(roots, seconds):
+    """One child process timing the builds in ``roots`` side by side (:mod:`kernel_timing`)."""
     child = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'kernel_timing.py')
-    done = subprocess.run([sys.executable, child, root, str(seconds), str(repeats)], capture_output=True, text=True,
+    done = subprocess.run([sys.executable, child, str(seconds)] + list(roots), capture_output=True, text=True,
                           input=json.dumps(CATALOGUE_EFFECTS), timeout=1800)
     if done.returncode != 0:
-        raise RuntimeError('timing the build in %s failed: %s' % (root, done.stderr.strip()[-2000:]))
+        raise RuntimeError('timing the builds in %s failed: %s' % (', '.join(roots), done.stderr.strip()[-2000:]))
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def compare_builds(ref, seconds=1.0, repeats=5, rounds=3):
-    """This build against ``ref``, alternating child processes: JSON-ready dict."""
+    """This build against ``ref``: JSON-ready dict.
+
+    ``rounds`` child processes each hold both builds and advance their plants in turn, chunk by chunk
+    (:mod:`gear_bench.commands.kernel_timing`), ``seconds * repeats`` simulated seconds per build and
+    case; the builds load in the opposite order every round. The speed ratio is the median over all
+    chunks of the reference's chunk time over this build's (the chunk run next to it), with its
+    quartiles; ns per sample are the medians over the chunks.
+    """
     import gear_model
     here = os.path.dirname(os.path.dirname(os.path.abspath(gear_model.__file__)))
     with tempfile.TemporaryDirectory(prefix='gear_bench_against_') as workdir:
         trees = {'this build': here, ref: _source_tree(ref, workdir)}
-        runs = {name: [] for name in trees}
+        names = list(trees)
+        runs = []
         for k in range(int(rounds)):
-            for name in (list(trees) if k % 2 == 0 else list(trees)[::-1]):
-                runs[name].append(_time_build(trees[name], seconds, repeats))
-    best = {name: {case: min(r[case + '_ns_per_sample'] for r in rows) for case, _ in _KERNEL_CASES}
-            for name, rows in runs.items()}
-    ratio = {case: best[ref][case] / best['this build'][case] for case, _ in _KERNEL_CASES}
-    return {'reference': ref, 'rounds': int(rounds), 'seconds': seconds, 'repeats': repeats, 'runs': runs,
-            'best_ns_per_sample': best, 'speed_ratio_this_over_reference': ratio,
+            order = names if k % 2 == 0 else names[::-1]
+            timing = _time_builds([trees[name] for name in order], seconds * repeats)
+            runs.append({name: tree for name, tree in zip(order, timing['trees'])})
+    ratios = {case: [] for case, _ in _KERNEL_CASES}
+    for run in runs:
+        for case in ratios:
+            ratios[case].extend(r / t for r, t in zip(run[ref][case + '_chunk_wall_s'],
+                                                      run['this build'][case + '_chunk_wall_s']))
+    median = {name: {case: statistics.median(ns for run in runs for ns in [
+        w / timing['chunk_samples'] * 1e9 for w in run[name][case + '_chunk_wall_s']]) for case, _ in _KERNEL_CASES}
+        for name in names}
+    quartiles = {case: statistics.quantiles(values, n=4) for case, values in ratios.items()}
+    ratio = {case: q[1] for case, q in quartiles.items()}
+    return {'reference': ref, 'rounds': int(rounds), 'simulated_s_per_round': seconds * repeats,
+            'chunk_samples': timing['chunk_samples'], 'chunks_per_round': timing['chunks'],
+            'gear_model': {name: runs[0][name]['gear_model'] for name in names},
+            'median_ns_per_sample': median, 'speed_ratio_this_over_reference': ratio,
+            'speed_ratio_quartiles': {case: [q[0], q[2]] for case, q in quartiles.items()},
             'slower_than_reference': [case for case in ratio if ratio[case] < 1.0 - DROP_LIMIT],
             'load_average_1min_at_end': os.getloadavg()[0], 'cpu_count': os.cpu_count()}
 
 
 def format_comparison(r):
     """Text of :func:`compare_builds`'s result."""
-    lines = ['benchmark: this build against %s, %d rounds alternating (child processes), best of %d x %g s '
-             'simulated each, 600 rpm, 10 N m, 50 kHz' % (r['reference'], r['rounds'], r['repeats'], r['seconds'])]
+    lines = ['benchmark: this build against %s, %d child processes holding both, %d chunks of %d samples per build '
+             'and case in each, alternating; 600 rpm, 10 N m, 50 kHz' % (
+                 r['reference'], r['rounds'], r['chunks_per_round'], r['chunk_samples'])]
     for case, name in _KERNEL_CASES:
-        this, other = r['best_ns_per_sample']['this build'][case], r['best_ns_per_sample'][r['reference']][case]
+        this, other = r['median_ns_per_sample']['this build'][case], r['median_ns_per_sample'][r['reference']][case]
+        low, high = r['speed_ratio_quartiles'][case]
         lines.append('  {:<24} this build {:6.0f} ns/sample ({:4.0f}x real time), {} {:6.0f} ns/sample ({:4.0f}x): '
-                     'speed ratio {:.2f}{}'.format(name, this, 2e4 / this, r['reference'], other, 2e4 / other,
-                                                   other / this, '  <-- SLOWER by more than %.0f %%' % (
-                                                       100 * DROP_LIMIT) if case in r['slower_than_reference']
-                                                   else ''))
+                     'speed ratio {:.3f} (quartiles {:.3f}-{:.3f}){}'.format(
+                         name, this, 2e4 / this, r['reference'], other, 2e4 / other,
+                         r['speed_ratio_this_over_reference'][case], low, high,
+                         '  <-- SLOWER by more than %.0f %%' % (100 * DROP_LIMIT)
+                         if case in r['slower_than_reference'] else ''))
     lines.append('machine: {} cores, 1-min load average {:.2f} at the end'.format(r['cpu_count'],
                                                                                 r['load_average_1min_at_end']))
     return '\n'.join(lines)
@@ -264,7 +287,9 @@ def add_arguments(parser):
     parser.add_argument('--against', metavar='REF', default=None,
                         help='compare the kernel with another build: a git ref of the repository in the working '
                              'directory or a source tree holding gear_model/ and config/')
-    parser.add_argument('--rounds', type=int, default=3, help='--against: alternating rounds per build')
+    parser.add_argument('--rounds', type=int, default=3,
+                        help='--against: child processes, each timing both builds (--seconds x --repeats simulated '
+                             'seconds per build and case)')
 
 
 def run(args):

@@ -1,19 +1,31 @@
-"""Child process of `gear-bench benchmark plant --against REF`: time one build's RK4 kernel.
+"""Child process of `gear-bench benchmark plant --against REF`: time builds' RK4 kernels side by side.
 
-Run as a script with another build's source tree first on the path
-(``python kernel_timing.py ROOT SECONDS REPEATS``): it imports that tree's
-``gear_model`` (the layout of before and after the physics/ split), builds its
+Run as a script (``python kernel_timing.py SECONDS ROOT [ROOT ...]``): it imports each
+tree's ``gear_model`` in turn (the layout of before and after the physics/ split;
+the modules of one tree are dropped from ``sys.modules`` before the next is
+imported, the plants built from them are kept), builds its
 ``config/models/paper.yaml`` with the paper's effects and with every catalogue
 effect (:data:`gear_bench.commands.benchmark.CATALOGUE_EFFECTS`, passed as JSON
-on stdin so that the child needs nothing of this build), and prints JSON: the best
-ns per output sample of each case over ``REPEATS`` runs of ``SECONDS`` simulated
-seconds at 600 rpm, 10 N m, 50 kHz.
+on stdin so that the child needs nothing of this build), and then advances the
+plants of all trees in turn, CHUNK_SAMPLES output samples each (600 rpm, 10 N m,
+50 kHz, steady rolling), the order reversed every chunk, until each has run
+``SECONDS`` simulated seconds per case. Chunks of the trees a few milliseconds
+apart see the same machine: their ratio is immune to the machine's speed changing
+from second to second, which the best of whole runs in separate processes is not.
+Prints JSON: per tree and case the median and 10th percentile of ns per output
+sample over the chunks, and per chunk the wall times.
 """
 import importlib
 import json
 import os
+import statistics
 import sys
 import time
+
+#: Output samples per timed chunk (20 ms of bench time; 0.1-0.5 ms of wall time on this machine kind).
+CHUNK_SAMPLES = 1000
+#: Operating point: pinion speed [rad/s] (600 rpm), input torque [N m], output sample rate [Hz].
+SPEED_RAD_S, TORQUE_NM, SAMPLE_RATE_HZ = 600.0 * 3.141592653589793 / 30.0, 10.0, 50_000
 
 
 def _module(*names):
@@ -26,27 +38,60 @@ def _module(*names):
     raise ImportError('none of %s in this build' % ', '.join(names))
 
 
-def main(root, seconds, repeats, effects):
+def _plants(root, effects):
+    """{'paper': stepper, 'all_effects': stepper} of the tree in ``root``, warm (kernel loaded, 2000 samples run)."""
+    for name in [n for n in sys.modules if n == 'gear_model' or n.startswith('gear_model.')]:
+        del sys.modules[name]
     sys.path.insert(0, root)
-    dynamics = _module('gear_model.physics.dynamics', 'gear_model.dynamics')
-    model_module = _module('gear_model.physics.model', 'gear_model.model')
-    if not os.path.abspath(dynamics.__file__).startswith(os.path.abspath(root)):
-        raise ImportError('gear_model came from %s, not from %s' % (dynamics.__file__, root))
-    paper = model_module.GearPairModel.from_yaml(os.path.join(root, 'config', 'models', 'paper.yaml'))
+    try:
+        dynamics = _module('gear_model.physics.dynamics', 'gear_model.dynamics')
+        model_module = _module('gear_model.physics.model', 'gear_model.model')
+        if not os.path.abspath(dynamics.__file__).startswith(os.path.abspath(root)):
+            raise ImportError('gear_model came from %s, not from %s' % (dynamics.__file__, root))
+        paper = model_module.GearPairModel.from_yaml(os.path.join(root, 'config', 'models', 'paper.yaml'))
+        package = os.path.dirname(os.path.abspath(sys.modules['gear_model'].__file__))
+    finally:
+        sys.path.remove(root)
     every = paper
     for name, parameters in effects:
         every = every.with_effect(name, **parameters)
-    out = {'gear_model': os.path.dirname(os.path.abspath(importlib.import_module('gear_model').__file__))}
+    plants = {}
     for label, model in (('paper', paper), ('all_effects', every)):
-        dynamics.simulate(model, 0.01, 600.0, 10.0, 50_000)        # compile or load the kernel, build the spec
-        best = float('inf')
-        for _ in range(repeats):
-            start = time.perf_counter()
-            dynamics.simulate(model, seconds, 600.0, 10.0, 50_000)
-            best = min(best, time.perf_counter() - start)
-        out[label + '_ns_per_sample'] = best / (seconds * 50_000) * 1e9
+        plant = dynamics.PlantStepper(model, SAMPLE_RATE_HZ, TORQUE_NM, SPEED_RAD_S * 30.0 / 3.141592653589793)
+        _advance(plant, 2 * CHUNK_SAMPLES)
+        plants[label] = plant
+    return package, plants
+
+
+def _advance(plant, n):
+    """Wall time [s] of ``n`` samples of steady rolling."""
+    load = TORQUE_NM * plant.spec.geometry.z2 / plant.spec.geometry.z1
+    start = time.perf_counter()
+    plant.advance(n, TORQUE_NM, load, SPEED_RAD_S)
+    return time.perf_counter() - start
+
+
+def main(seconds, roots, effects):
+    """Chunk times of every tree's plants, interleaved (module docstring)."""
+    built = [_plants(root, effects) for root in roots]
+    chunks = max(1, int(round(seconds * SAMPLE_RATE_HZ / CHUNK_SAMPLES)))
+    out = {'chunk_samples': CHUNK_SAMPLES, 'chunks': chunks, 'trees': []}
+    walls = {(i, label): [] for i in range(len(roots)) for label in ('paper', 'all_effects')}
+    for label in ('paper', 'all_effects'):
+        for c in range(chunks):
+            order = range(len(roots)) if c % 2 == 0 else reversed(range(len(roots)))
+            for i in order:
+                walls[(i, label)].append(_advance(built[i][1][label], CHUNK_SAMPLES))
+    for i, root in enumerate(roots):
+        tree = {'root': root, 'gear_model': built[i][0]}
+        for label in ('paper', 'all_effects'):
+            ns = sorted(w / CHUNK_SAMPLES * 1e9 for w in walls[(i, label)])
+            tree[label + '_ns_per_sample'] = statistics.median(ns)
+            tree[label + '_ns_per_sample_p10'] = ns[len(ns) // 10]
+            tree[label + '_chunk_wall_s'] = walls[(i, label)]
+        out['trees'].append(tree)
     return out
 
 
 if __name__ == '__main__':
-    print(json.dumps(main(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), json.load(sys.stdin))))
+    print(json.dumps(main(float(sys.argv[1]), sys.argv[2:], json.load(sys.stdin))))

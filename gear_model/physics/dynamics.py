@@ -100,10 +100,17 @@ DEFAULT_SPEED_LOOP_BANDWIDTH_HZ = 20.0
  _TE_GROUP, _TE_NCOL) = range(12)
 
 
+#: |x| beyond which (1 - e) / (1 + e), e = exp(-2|x|), is exactly 1 in double precision (from 18.715).
+TANH_UNIT_LIMIT = 19.0
+
+
 @njit(cache=True, inline='always')
 def _tanh(x):
     """tanh(x) as (1 - e) / (1 + e), e = exp(-2|x|): within 3e-16 of math.tanh, at half its latency
-    (one exp; measured 16 against 32 ns in a dependent chain)."""
+    (one exp; measured 16 against 32 ns in a dependent chain); +-1 beyond TANH_UNIT_LIMIT without the
+    exp (the same value: at 600 rpm about half the friction terms, a sliding speed above 0.38 m/s)."""
+    if abs(x) > TANH_UNIT_LIMIT:
+        return 1.0 if x > 0.0 else -1.0
     e = math.exp(-2.0 * abs(x))
     t = (1.0 - e) / (1.0 + e)
     return t if x >= 0.0 else -t
