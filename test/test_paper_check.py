@@ -137,7 +137,11 @@ def test_benchmark_against_another_build_times_both_in_one_child_chunk_by_chunk_
     assert ('speed ratio' in benchmark.format_comparison(out)) and 'quartiles' in benchmark.format_comparison(out)
     parser = argparse.ArgumentParser()
     benchmark.add_arguments(parser)
-    args = parser.parse_args(['--against', str(tmp_path / 'no-such-build'), '--seconds', '0.01'])
+    args = parser.parse_args(['--against', str(tmp_path / 'no-such-build')])
     assert benchmark.run(args) == 2
     err = capsys.readouterr().err
     assert '--against' in err and 'no-such-build' in err and 'fix:' in err
+    args = parser.parse_args(['--against', tree, '--seconds', '0.01', '--repeats', '1', '--rounds', '1'])
+    assert benchmark.run(args) == 2
+    err = capsys.readouterr().err
+    assert '--rounds 1' in err and '1 chunks' in err and 'fix:' in err

@@ -229,6 +229,13 @@ def compare_builds(ref, seconds=1.0, repeats=5, rounds=3):
     quartiles; ns per sample are the medians over the chunks.
     """
     import gear_model
+
+    from gear_bench.commands.kernel_timing import CHUNK_SAMPLES, SAMPLE_RATE_HZ
+    chunks = int(rounds) * max(1, int(round(seconds * repeats * SAMPLE_RATE_HZ / CHUNK_SAMPLES)))
+    if chunks < 4:
+        raise ValueError('--rounds %d x --seconds %g x --repeats %d give %d chunks of %d samples per build; fix: at '
+                         'least 4 for the quartiles (the defaults give 750)' % (
+                             rounds, seconds, repeats, chunks, CHUNK_SAMPLES))
     here = os.path.dirname(os.path.dirname(os.path.abspath(gear_model.__file__)))
     with tempfile.TemporaryDirectory(prefix='gear_bench_against_') as workdir:
         trees = {'this build': here, ref: _source_tree(ref, workdir)}
@@ -243,13 +250,12 @@ def compare_builds(ref, seconds=1.0, repeats=5, rounds=3):
         for case in ratios:
             ratios[case].extend(r / t for r, t in zip(run[ref][case + '_chunk_wall_s'],
                                                       run['this build'][case + '_chunk_wall_s']))
-    median = {name: {case: statistics.median(ns for run in runs for ns in [
-        w / timing['chunk_samples'] * 1e9 for w in run[name][case + '_chunk_wall_s']]) for case, _ in _KERNEL_CASES}
-        for name in names}
+    median = {name: {case: statistics.median(wall for run in runs for wall in run[name][case + '_chunk_wall_s'])
+                     / CHUNK_SAMPLES * 1e9 for case, _ in _KERNEL_CASES} for name in names}
     quartiles = {case: statistics.quantiles(values, n=4) for case, values in ratios.items()}
     ratio = {case: q[1] for case, q in quartiles.items()}
     return {'reference': ref, 'rounds': int(rounds), 'simulated_s_per_round': seconds * repeats,
-            'chunk_samples': timing['chunk_samples'], 'chunks_per_round': timing['chunks'],
+            'chunk_samples': CHUNK_SAMPLES, 'chunks_per_round': timing['chunks'],
             'gear_model': {name: runs[0][name]['gear_model'] for name in names},
             'median_ns_per_sample': median, 'speed_ratio_this_over_reference': ratio,
             'speed_ratio_quartiles': {case: [q[0], q[2]] for case, q in quartiles.items()},
