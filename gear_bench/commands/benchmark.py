@@ -8,8 +8,11 @@ output. Measured:
   one core), also with every catalogue effect on; the load average is printed
   because the machine is shared;
 * what each catalogue effect costs alone on top of the paper's effects, in ns per
-  output sample (best of repeats, the paper model's best subtracted), so a user
-  sees where the all-effects time goes;
+  output sample: the plants of the paper model and of each effect alone advance
+  in turn, 1000 samples each, and the cost is the median over these chunks of an
+  effect's chunk time minus the paper model's next to it (immune to the machine's
+  speed changing from second to second), so a user sees where the all-effects
+  time goes;
 * the RK4 error against a tight solve_ivp solution (DOP853, rtol 1e-10) on a
   ``--match-s`` window, and the fastest solve_ivp run (RK45/DOP853, plain-Python
   or compiled RHS, rtol swept) whose error is no larger: the accuracy at which
@@ -83,6 +86,20 @@ def _solve(model, duration_s, rpm, torque, fs, rtol, method, compiled, max_step=
     return wall, g.rb1 * sol.y[0] - g.rb2 * sol.y[1], int(sol.nfev)
 
 
+def _effect_costs(model, seconds):
+    """ns per sample each catalogue effect adds alone to ``model`` at the benchmark's operating point: the
+    median over chunks of its plant's chunk time minus the paper plant's next to it
+    (:func:`kernel_timing.interleaved_walls`, ``seconds`` simulated seconds each)."""
+    from gear_bench.commands import kernel_timing
+    from gear_model.physics import dynamics
+    plants = [kernel_timing.warm_plant(dynamics, model)] + [
+        kernel_timing.warm_plant(dynamics, model.with_effect(name, **parameters))
+        for name, parameters in CATALOGUE_EFFECTS]
+    walls = kernel_timing.interleaved_walls(plants, seconds)
+    return {name: statistics.median(w - p for w, p in zip(walls[i + 1], walls[0])) / kernel_timing.CHUNK_SAMPLES
+            * 1e9 for i, (name, _) in enumerate(CATALOGUE_EFFECTS)}
+
+
 def measure(model_path=None, seconds=1.0, repeats=5, match_s=0.1, rpm=600.0, torque=10.0,
             fs=50_000):
     """All benchmark figures as a JSON-ready dict."""
@@ -109,13 +126,7 @@ def measure(model_path=None, seconds=1.0, repeats=5, match_s=0.1, rpm=600.0, tor
             'ns_per_output_sample': min(times) / (seconds * fs) * 1e9,
             'substeps': simulate(m, 0.001, rpm, torque, fs).substeps,
         }
-    paper_ns = out['rk4_paper']['ns_per_output_sample']
-    out['effect_cost_ns_per_sample'] = {}
-    for name, parameters in CATALOGUE_EFFECTS:
-        alone = model.with_effect(name, **parameters)
-        simulate(alone, 0.01, rpm, torque, fs)
-        times, _ = _timed(lambda: simulate(alone, seconds, rpm, torque, fs), repeats)
-        out['effect_cost_ns_per_sample'][name] = min(times) / (seconds * fs) * 1e9 - paper_ns
+    out['effect_cost_ns_per_sample'] = _effect_costs(model, seconds * repeats)
     # accuracy-matched comparison on the paper case
     _, truth, truth_nfev = _solve(model, match_s, rpm, torque, fs, 1e-10, 'DOP853', True,
                                   max_step=1.0 / fs)
@@ -167,7 +178,8 @@ def format_report(r):
                      'CPU time; {:.0f} ns/sample (best); {} RK4 step(s)/sample'.format(
                          name, v['real_time_factor_median'], v['real_time_factor_best'],
                          v['real_time_factor_cpu'], v['ns_per_output_sample'], v['substeps']))
-    lines.append('each effect alone on top of the paper effects, added ns/sample (best): ' + ', '.join(
+    lines.append('each effect alone on top of the paper effects, added ns/sample (median over chunks run in turn '
+                 'with the paper model): ' + ', '.join(
         '{} {:+.0f}'.format(name, ns) for name, ns in r['effect_cost_ns_per_sample'].items()))
     lines.append('machine: {} cores, 1-min load average {:.2f} at start, {:.2f} at end (shared machine: '
                  'wall figures include waiting for a core)'.format(

@@ -55,12 +55,7 @@ def _plants(root, effects):
     every = paper
     for name, parameters in effects:
         every = every.with_effect(name, **parameters)
-    plants = {}
-    for label, model in (('paper', paper), ('all_effects', every)):
-        plant = dynamics.PlantStepper(model, SAMPLE_RATE_HZ, TORQUE_NM, SPEED_RAD_S * 30.0 / 3.141592653589793)
-        _advance(plant, 2 * CHUNK_SAMPLES)
-        plants[label] = plant
-    return package, plants
+    return package, {'paper': warm_plant(dynamics, paper), 'all_effects': warm_plant(dynamics, every)}
 
 
 def _advance(plant, n):
@@ -71,24 +66,42 @@ def _advance(plant, n):
     return time.perf_counter() - start
 
 
+def chunk_count(seconds):
+    """Chunks of CHUNK_SAMPLES in ``seconds`` simulated seconds (at least one)."""
+    return max(1, int(round(seconds * SAMPLE_RATE_HZ / CHUNK_SAMPLES)))
+
+
+def interleaved_walls(plants, seconds):
+    """Wall times [s] of each plant's chunks, ``seconds`` simulated seconds each: the plants (PlantSteppers,
+    warm) advance CHUNK_SAMPLES in turn, the order reversed every chunk; chunk c of one plant ran next to
+    chunk c of the others."""
+    walls = [[] for _ in plants]
+    for c in range(chunk_count(seconds)):
+        for i in (range(len(plants)) if c % 2 == 0 else reversed(range(len(plants)))):
+            walls[i].append(_advance(plants[i], CHUNK_SAMPLES))
+    return walls
+
+
+def warm_plant(dynamics, model):
+    """A PlantStepper of ``model`` at the operating point, its kernel loaded and 2000 samples run."""
+    plant = dynamics.PlantStepper(model, SAMPLE_RATE_HZ, TORQUE_NM, SPEED_RAD_S * 30.0 / 3.141592653589793)
+    _advance(plant, 2 * CHUNK_SAMPLES)
+    return plant
+
+
 def main(seconds, roots, effects):
     """Chunk times of every tree's plants, interleaved (module docstring)."""
     built = [_plants(root, effects) for root in roots]
-    chunks = max(1, int(round(seconds * SAMPLE_RATE_HZ / CHUNK_SAMPLES)))
-    out = {'chunk_samples': CHUNK_SAMPLES, 'chunks': chunks, 'trees': []}
-    walls = {(i, label): [] for i in range(len(roots)) for label in ('paper', 'all_effects')}
-    for label in ('paper', 'all_effects'):
-        for c in range(chunks):
-            order = range(len(roots)) if c % 2 == 0 else reversed(range(len(roots)))
-            for i in order:
-                walls[(i, label)].append(_advance(built[i][1][label], CHUNK_SAMPLES))
+    out = {'chunk_samples': CHUNK_SAMPLES, 'chunks': chunk_count(seconds), 'trees': []}
+    walls = {label: interleaved_walls([plants[label] for _, plants in built], seconds)
+             for label in ('paper', 'all_effects')}
     for i, root in enumerate(roots):
         tree = {'root': root, 'gear_model': built[i][0]}
         for label in ('paper', 'all_effects'):
-            ns = sorted(w / CHUNK_SAMPLES * 1e9 for w in walls[(i, label)])
+            ns = sorted(w / CHUNK_SAMPLES * 1e9 for w in walls[label][i])
             tree[label + '_ns_per_sample'] = statistics.median(ns)
             tree[label + '_ns_per_sample_p10'] = ns[len(ns) // 10]
-            tree[label + '_chunk_wall_s'] = walls[(i, label)]
+            tree[label + '_chunk_wall_s'] = walls[label][i]
         out['trees'].append(tree)
     return out
 
