@@ -242,8 +242,8 @@ def compare_builds(ref, seconds=1.0, repeats=5, rounds=3):
     """
     import gear_model
 
-    from gear_bench.commands.kernel_timing import CHUNK_SAMPLES, SAMPLE_RATE_HZ
-    chunks = int(rounds) * max(1, int(round(seconds * repeats * SAMPLE_RATE_HZ / CHUNK_SAMPLES)))
+    from gear_bench.commands.kernel_timing import CHUNK_SAMPLES, chunk_count
+    chunks = int(rounds) * chunk_count(seconds * repeats)
     if chunks < 4:
         raise ValueError('--rounds %d x --seconds %g x --repeats %d give %d chunks of %d samples per build; fix: at '
                          'least 4 for the quartiles (the defaults give 750)' % (

@@ -12,20 +12,22 @@ plants of all trees in turn, CHUNK_SAMPLES output samples each (600 rpm, 10 N m,
 ``SECONDS`` simulated seconds per case. Chunks of the trees a few milliseconds
 apart see the same machine: their ratio is immune to the machine's speed changing
 from second to second, which the best of whole runs in separate processes is not.
-Prints JSON: per tree and case the median and 10th percentile of ns per output
-sample over the chunks, and per chunk the wall times.
+Prints JSON: per tree and case the wall time of every chunk (the caller takes
+medians and ratios over the chunks of all its child processes).
 """
 import importlib
 import json
+import math
 import os
-import statistics
 import sys
 import time
 
 #: Output samples per timed chunk (20 ms of bench time; 0.1-0.5 ms of wall time on this machine kind).
 CHUNK_SAMPLES = 1000
-#: Operating point: pinion speed [rad/s] (600 rpm), input torque [N m], output sample rate [Hz].
-SPEED_RAD_S, TORQUE_NM, SAMPLE_RATE_HZ = 600.0 * 3.141592653589793 / 30.0, 10.0, 50_000
+#: Operating point: pinion speed [rpm], input torque [N m], output sample rate [Hz].
+PINION_SPEED_RPM, TORQUE_NM, SAMPLE_RATE_HZ = 600.0, 10.0, 50_000
+#: The pinion speed as the speed loop's reference [rad/s].
+SPEED_RAD_S = PINION_SPEED_RPM * math.pi / 30.0
 
 
 def _module(*names):
@@ -84,7 +86,7 @@ def interleaved_walls(plants, seconds):
 
 def warm_plant(dynamics, model):
     """A PlantStepper of ``model`` at the operating point, its kernel loaded and 2000 samples run."""
-    plant = dynamics.PlantStepper(model, SAMPLE_RATE_HZ, TORQUE_NM, SPEED_RAD_S * 30.0 / 3.141592653589793)
+    plant = dynamics.PlantStepper(model, SAMPLE_RATE_HZ, TORQUE_NM, PINION_SPEED_RPM)
     _advance(plant, 2 * CHUNK_SAMPLES)
     return plant
 
@@ -98,9 +100,6 @@ def main(seconds, roots, effects):
     for i, root in enumerate(roots):
         tree = {'root': root, 'gear_model': built[i][0]}
         for label in ('paper', 'all_effects'):
-            ns = sorted(w / CHUNK_SAMPLES * 1e9 for w in walls[label][i])
-            tree[label + '_ns_per_sample'] = statistics.median(ns)
-            tree[label + '_ns_per_sample_p10'] = ns[len(ns) // 10]
             tree[label + '_chunk_wall_s'] = walls[label][i]
         out['trees'].append(tree)
     return out
